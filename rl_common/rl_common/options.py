@@ -1,0 +1,113 @@
+"""Typed, validated keyword options for registries of environments and agents.
+
+A component's options are the keyword-only arguments of its constructor, with their type
+hints and defaults; registries, ROS parameters and command-line flags all derive from them.
+"""
+
+from __future__ import annotations
+
+import inspect
+import typing
+from collections.abc import Callable, Collection, Mapping
+from dataclasses import dataclass
+from typing import Any, TypeVar
+
+T = TypeVar("T")
+
+_SCALARS = (bool, int, float, str)
+
+
+@dataclass(frozen=True)
+class OptionSpec:
+    """One option: its name, scalar type (bool, int, float or str) and default.
+
+    ``optional`` is True when None is an accepted value (the hint is ``X | None`` or the
+    seed's ``SeedLike``); ``default`` may then be None.
+    """
+
+    name: str
+    type: type
+    default: Any
+    optional: bool = False
+
+
+def _scalar_type(hint: Any) -> tuple[type, bool]:
+    args = typing.get_args(hint)
+    if hint in _SCALARS:
+        return hint, False
+    if args:
+        optional = type(None) in args
+        for candidate in _SCALARS:
+            if candidate in args:
+                return candidate, optional
+        # SeedLike = int | Generator | None: exposed as an optional int
+        if any(a is int for a in args):
+            return int, optional
+    raise TypeError(f"unsupported option type {hint!r}")
+
+
+def option_specs(cls: Callable[..., Any], exclude: Collection[str] = ()) -> dict[str, OptionSpec]:
+    """Return the keyword-only options of ``cls``'s constructor, minus ``exclude``."""
+    init = cls.__init__ if inspect.isclass(cls) else cls
+    hints = typing.get_type_hints(init)
+    specs = {}
+    for param in inspect.signature(init).parameters.values():
+        if param.kind is not param.KEYWORD_ONLY or param.name in exclude:
+            continue
+        kind, optional = _scalar_type(hints[param.name])
+        specs[param.name] = OptionSpec(param.name, kind, param.default, optional)
+    return specs
+
+
+def lookup(table: Mapping[str, T], name: str, what: str) -> T:
+    """Return ``table[name]``.
+
+    Raises:
+        ValueError: if ``name`` is not in the table; the message lists the valid names.
+    """
+    try:
+        return table[name]
+    except KeyError:
+        valid = ", ".join(sorted(table))
+        raise ValueError(f"unknown {what} {name!r}; valid names: {valid}") from None
+
+
+def coerce(option: OptionSpec, value: Any, owner: str) -> Any:
+    """Return ``value`` checked against ``option`` (an int is accepted for a float).
+
+    Raises:
+        TypeError: if the value has the wrong type.
+    """
+    if value is None and option.optional:
+        return None
+    if option.type is bool:
+        ok = isinstance(value, bool)
+    elif option.type is int:
+        ok = isinstance(value, int) and not isinstance(value, bool)
+    elif option.type is float:
+        ok = isinstance(value, (int, float)) and not isinstance(value, bool)
+        value = float(value) if ok else value
+    else:
+        ok = isinstance(value, option.type)
+    if not ok:
+        raise TypeError(
+            f"option {option.name!r} of {owner} must be {option.type.__name__}, "
+            f"got {type(value).__name__} {value!r}"
+        )
+    return value
+
+
+def validate(specs: Mapping[str, OptionSpec], options: Mapping[str, Any], owner: str) -> dict:
+    """Return ``options`` checked against ``specs``.
+
+    Raises:
+        ValueError: if an option is unknown (the message lists the valid ones).
+        TypeError: if an option has the wrong type.
+    """
+    unknown = sorted(set(options) - set(specs))
+    if unknown:
+        raise ValueError(
+            f"unknown option(s) {', '.join(unknown)} for {owner}; "
+            f"valid options: {', '.join(sorted(specs)) or 'none'}"
+        )
+    return {key: coerce(specs[key], value, owner) for key, value in options.items()}

@@ -1,0 +1,186 @@
+"""The ROS 2 side of rl_common: topic names, QoS, message <-> numpy conversion, node runner.
+
+This is the only module of rl_common that imports rclpy and rl_msgs.
+"""
+
+from __future__ import annotations
+
+import sys
+from collections.abc import Callable, Sequence
+
+import numpy as np
+import rclpy
+from rclpy.executors import ExternalShutdownException
+from rclpy.experimental import EventsExecutor
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+from rl_common.experience import EnvDescription, Experience, as_state
+from rl_msgs.msg import (
+    RLAction,
+    RLEnvDescription,
+    RLEnvSeedExperience,
+    RLExperimentInfo,
+    RLStateReward,
+)
+
+# Topic names, relative so that a namespace (``--ros-args -r __ns:=/robot1``) moves them all.
+DESCRIPTION_TOPIC = "rl_env/rl_env_description"
+STATE_REWARD_TOPIC = "rl_env/rl_state_reward"
+SEED_TOPIC = "rl_env/rl_seed"
+ACTION_TOPIC = "rl_agent/rl_action"
+EXPERIMENT_INFO_TOPIC = "rl_agent/rl_experiment_info"
+
+#: How many seed experiences a subscriber keeps (every domain of the release has fewer).
+SEED_QUEUE_DEPTH = 1000
+
+
+def latched_qos(depth: int = 1) -> QoSProfile:
+    """Reliable, transient-local QoS: a subscriber that joins late gets the last ``depth``."""
+    return QoSProfile(
+        history=HistoryPolicy.KEEP_LAST,
+        depth=max(1, depth),
+        reliability=ReliabilityPolicy.RELIABLE,
+        durability=DurabilityPolicy.TRANSIENT_LOCAL,
+    )
+
+
+def stream_qos(depth: int = 10) -> QoSProfile:
+    """Reliable, volatile QoS for the agent's actions and episode reports."""
+    return QoSProfile(
+        history=HistoryPolicy.KEEP_LAST,
+        depth=depth,
+        reliability=ReliabilityPolicy.RELIABLE,
+        durability=DurabilityPolicy.VOLATILE,
+    )
+
+
+def _floats(values: np.ndarray) -> np.ndarray:
+    return np.ascontiguousarray(values, dtype=np.float32)
+
+
+def description_to_msg(desc: EnvDescription) -> RLEnvDescription:
+    """Return the RLEnvDescription message for ``desc``."""
+    return RLEnvDescription(
+        num_actions=desc.num_actions,
+        num_states=desc.num_states,
+        min_state_range=_floats(desc.min_state),
+        max_state_range=_floats(desc.max_state),
+        max_reward=float(desc.max_reward),
+        reward_range=float(desc.reward_range),
+        episodic=desc.episodic,
+        stochastic=desc.stochastic,
+        title=desc.title,
+    )
+
+
+def msg_to_description(msg: RLEnvDescription) -> EnvDescription:
+    """Return the description carried by ``msg``.
+
+    Raises:
+        ValueError: if the message is inconsistent (``num_states`` differs from the range
+            lengths, min above max, no actions, non-finite numbers).
+    """
+    if msg.num_states != len(msg.min_state_range):
+        raise ValueError(
+            f"num_states is {msg.num_states} but min_state_range has "
+            f"{len(msg.min_state_range)} values"
+        )
+    return EnvDescription(
+        num_actions=msg.num_actions,
+        min_state=np.asarray(msg.min_state_range, dtype=np.float64),
+        max_state=np.asarray(msg.max_state_range, dtype=np.float64),
+        max_reward=msg.max_reward,
+        reward_range=msg.reward_range,
+        episodic=msg.episodic,
+        stochastic=msg.stochastic,
+        title=msg.title,
+    )
+
+
+def experience_to_msg(exp: Experience) -> RLEnvSeedExperience:
+    """Return the RLEnvSeedExperience message for ``exp``."""
+    return RLEnvSeedExperience(
+        from_state=_floats(exp.state),
+        action=exp.action,
+        to_state=_floats(exp.next_state),
+        reward=exp.reward,
+        terminal=exp.terminal,
+    )
+
+
+def msg_to_experience(msg: RLEnvSeedExperience) -> Experience:
+    """Return the experience carried by ``msg``.
+
+    Raises:
+        ValueError: if the states differ in length or hold non-finite values.
+    """
+    return Experience(
+        state=np.asarray(msg.from_state, dtype=np.float64),
+        action=msg.action,
+        reward=msg.reward,
+        next_state=np.asarray(msg.to_state, dtype=np.float64),
+        terminal=msg.terminal,
+    )
+
+
+def state_reward_to_msg(state: np.ndarray, reward: float, terminal: bool) -> RLStateReward:
+    """Return the RLStateReward message for one step."""
+    return RLStateReward(state=_floats(state), reward=float(reward), terminal=bool(terminal))
+
+
+def msg_to_state_reward(msg: RLStateReward) -> tuple[np.ndarray, float, bool]:
+    """Return ``(state, reward, terminal)`` from ``msg``.
+
+    Raises:
+        ValueError: if the state or reward is not finite.
+    """
+    reward = float(msg.reward)
+    if not np.isfinite(reward):
+        raise ValueError(f"reward must be finite, got {reward}")
+    return as_state(np.asarray(msg.state, dtype=np.float64)), reward, bool(msg.terminal)
+
+
+def action_to_msg(action: int) -> RLAction:
+    """Return the RLAction message for ``action``."""
+    return RLAction(action=int(action))
+
+
+def experiment_info_to_msg(episode: int, reward: float, actions: int) -> RLExperimentInfo:
+    """Return the RLExperimentInfo message that closes an episode."""
+    return RLExperimentInfo(
+        episode_number=int(episode), episode_reward=float(reward), number_actions=int(actions)
+    )
+
+
+def run_node(make_node: Callable[[], Node], args: Sequence[str] | None = None) -> int:
+    """Init rclpy, build a node with ``make_node`` and spin it until shutdown.
+
+    A node ends the run early by calling ``rclpy.try_shutdown(context=self.context)``.
+    A ``ValueError``, ``TypeError`` or parameter error raised while building the node (a bad
+    parameter) is reported as one line on stderr with exit code 2, never as a traceback.
+
+    Returns:
+        The process exit code: 0 on a normal end or Ctrl-C, 2 on bad parameters.
+    """
+    rclpy.init(args=list(args) if args is not None else None)
+    node = None
+    try:
+        try:
+            node = make_node()
+        except (ValueError, TypeError, rclpy.exceptions.ParameterException) as exc:
+            print(f"error: {exc}", file=sys.stderr)
+            return 2
+        executor = EventsExecutor()
+        executor.add_node(node)
+        # EventsExecutor.spin() of rclpy 7.1 busy-waits and misses shutdown; spin_once
+        # with a timeout sleeps in C++ until an event comes and returns on shutdown.
+        while rclpy.ok(context=node.context):
+            executor.spin_once(timeout_sec=0.5)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return 0

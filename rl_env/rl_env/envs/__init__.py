@@ -1,0 +1,1 @@
+"""One module per domain; each class is an :class:`rl_common.Environment`."""
