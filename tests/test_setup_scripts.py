@@ -1,6 +1,7 @@
 """The set-up scripts fail with a clear message, not a traceback, when a tool is missing."""
 
 import os
+import shutil
 import subprocess
 from pathlib import Path
 
@@ -65,3 +66,19 @@ def test_demo_rejects_bad_arguments():
     result = subprocess.run([str(WS_ROOT / "scripts" / "demo.sh"), "--episodes", "zero"],
                             capture_output=True, text=True, timeout=30)
     assert result.returncode == 1 and "--episodes must be a positive integer" in result.stderr
+
+
+def test_unreachable_package_index(tmp_path):
+    """A copy of the scripts, with pip pointed at a closed local port."""
+    shutil.copytree(WS_ROOT / "scripts", tmp_path / "scripts")
+    shutil.copytree(WS_ROOT / "requirements", tmp_path / "requirements")
+    env = dict(os.environ)
+    for key in [k for k in env if k.startswith(("PIP_", "VIRTUAL_ENV"))]:
+        del env[key]
+    env.update({"PIP_CONFIG_FILE": "/dev/null", "PIP_INDEX_URL": "http://127.0.0.1:9/simple",
+                "PIP_FIND_LINKS": "", "PIP_EXTRA_INDEX_URL": ""})
+    result = subprocess.run([str(tmp_path / "scripts" / "setup.sh")], capture_output=True,
+                            text=True, env=env, timeout=300)
+    assert result.returncode == 1
+    assert "pip could not reach the package index" in result.stderr
+    assert "Traceback" not in result.stderr
