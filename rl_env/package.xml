@@ -7,6 +7,7 @@
   <maintainer email="dev@texplore-ros2.invalid">texplore-ros2 developers</maintainer>
   <license>BSD-3-Clause</license>
 
+  <exec_depend>python3-gymnasium</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>rl_common</exec_depend>

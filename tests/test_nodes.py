@@ -52,6 +52,7 @@ def test_late_agent_still_gets_description_and_state():
         ([ENV, *ros_args(stochastic=3)], "stochastic"),
         ([AGENT, *ros_args(agent="nope")], "unknown agent 'nope'; valid names:"),
         ([AGENT, *ros_args(episodes=-1)], "episodes must be >= 0"),
+        ([AGENT, *ros_args(gamma=0.9)], "unknown parameter(s) gamma; valid parameters: agent,"),
     ],
 )
 def test_bad_parameters_give_one_line_error(command, message):

@@ -153,6 +153,21 @@ def experiment_info_to_msg(episode: int, reward: float, actions: int) -> RLExper
     )
 
 
+def reject_unknown_parameters(node: Node) -> None:
+    """Fail if the command line or a params file set a parameter the node did not declare.
+
+    rclpy silently ignores such overrides; a misspelt option should not go unnoticed.
+
+    Raises:
+        ValueError: naming the unknown parameters and listing the valid ones.
+    """
+    declared = set(node._parameters)  # rclpy has no public accessor
+    unknown = sorted(set(node._parameter_overrides) - declared)
+    if unknown:
+        valid = ", ".join(sorted(declared - {"use_sim_time"}))
+        raise ValueError(f"unknown parameter(s) {', '.join(unknown)}; valid parameters: {valid}")
+
+
 def run_node(make_node: Callable[[], Node], args: Sequence[str] | None = None) -> int:
     """Init rclpy, build a node with ``make_node`` and spin it until shutdown.
 

@@ -34,6 +34,7 @@ from rl_common.ros import (
     msg_to_description,
     msg_to_experience,
     msg_to_state_reward,
+    reject_unknown_parameters,
     run_node,
     stream_qos,
 )
@@ -61,6 +62,7 @@ class AgentNode(Node):
             for name, spec in agent_options(self.agent_name).items()
             if name != "seed"
         }
+        reject_unknown_parameters(self)
         self.agent: Agent | None = None
         self.description: EnvDescription | None = None
         self._pending_seeds: list[Experience] = []

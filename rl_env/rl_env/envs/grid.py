@@ -1,4 +1,4 @@
-"""Walls of a rectangular grid world, shared by Taxi and the room domains.
+"""Walls and move noise of rectangular grid worlds, shared by Taxi and the room domains.
 
 Coordinates are ``(ns, ew)``: ``ns`` grows northwards, ``ew`` eastwards. Directions are
 0 = north, 1 = south, 2 = east, 3 = west, as the grid domains number their move actions.
@@ -62,3 +62,21 @@ class Walls:
             return ns, ew
         dns, dew = MOVES[direction]
         return ns + dns, ew + dew
+
+
+#: Probability that a noisy move goes in the intended direction.
+P_INTENDED = 0.8
+
+
+def slip(rng: np.random.Generator, intended: int, first: int, second: int) -> int:
+    """Return ``intended`` with probability 0.8, else ``first`` or ``second`` (0.1 each)."""
+    if rng.random() < P_INTENDED:
+        return intended
+    return first if rng.random() < 0.5 else second
+
+
+def perpendicular_slip(rng: np.random.Generator, direction: int) -> int:
+    """Return a compass move (0 N, 1 S, 2 E, 3 W) that slips sideways 10% each way."""
+    if direction in (NORTH, SOUTH):
+        return slip(rng, direction, EAST, WEST)
+    return slip(rng, direction, NORTH, SOUTH)

@@ -11,7 +11,7 @@ import numpy as np
 
 from rl_common import EnvDescription, Environment
 from rl_common.seeding import SeedLike
-from rl_env.envs.grid import EAST, NORTH, SOUTH, WEST, Walls
+from rl_env.envs.grid import Walls, perpendicular_slip
 
 #: Landmark cells ``(ns, ew)``, indexed by the passenger and destination features.
 LANDMARKS = ((4, 0), (0, 3), (4, 4), (0, 0))
@@ -85,7 +85,7 @@ class Taxi(Environment):
                 self.passenger = self.destination
                 return 20.0
             return -10.0
-        direction = self._noisy(action) if self.stochastic else action
+        direction = perpendicular_slip(self.rng, action) if self.stochastic else action
         self.ns, self.ew = TAXI_WALLS.move(self.ns, self.ew, direction)
         if (self.ns, self.ew) != here and self._fickle:
             self._fickle = False
@@ -93,11 +93,3 @@ class Taxi(Environment):
                 shift = int(self.rng.integers(1, len(LANDMARKS)))
                 self.destination = (self.destination + shift) % len(LANDMARKS)
         return -1.0
-
-    def _noisy(self, direction: int) -> int:
-        if self.rng.random() < 0.8:
-            return direction
-        side = self.rng.random() < 0.5
-        if direction in (NORTH, SOUTH):
-            return EAST if side else WEST
-        return NORTH if side else SOUTH

@@ -1,7 +1,12 @@
 """The env node: serves one domain over the rl_msgs protocol of the TEXPLORE release.
 
-Run ``ros2 run rl_env env --ros-args -p env:=taxi -p stochastic:=false -p seed:=3``.
-The parameters are ``env`` (a registry name) plus every option of that domain.
+Run ``ros2 run rl_env env --ros-args -p env:=taxi -p stochastic:=false -p seed:=3``, or
+with a YAML file of parameters: ``--ros-args --params-file rl_env/config/fuelworld.yaml``.
+Parameters: ``env`` (a registry name) plus every option of that domain, with the domain's
+types and defaults (``seed`` defaults to 1). Or ``gym_id`` (for example ``CartPole-v1``)
+to serve a Gymnasium environment instead, with ``max_reward``, ``reward_range``,
+``stochastic``, ``seed`` and optional ``min_state``/``max_state`` arrays (see
+:class:`rl_env.gym_adapters.GymEnvironment`).
 
 Topics: publishes ``rl_env/rl_env_description``, ``rl_env/rl_seed`` and
 ``rl_env/rl_state_reward``, all transient-local so that an agent that starts (or restarts)
@@ -13,10 +18,13 @@ later still receives the description, every seed and the current state; subscrib
 from __future__ import annotations
 
 import sys
+from typing import Any
 
+from rclpy.exceptions import ParameterUninitializedException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
+from rl_common import Environment
 from rl_common.interfaces import InvalidActionError
 from rl_common.ros import (
     ACTION_TOPIC,
@@ -27,11 +35,13 @@ from rl_common.ros import (
     description_to_msg,
     experience_to_msg,
     latched_qos,
+    reject_unknown_parameters,
     run_node,
     state_reward_to_msg,
     stream_qos,
 )
 from rl_env import registry
+from rl_env.gym_adapters import GymEnvironment
 from rl_msgs.msg import (
     RLAction,
     RLEnvDescription,
@@ -43,12 +53,6 @@ from rl_msgs.msg import (
 #: Seed of the domain's random stream when the ``seed`` parameter is not given.
 DEFAULT_SEED = 1
 
-_ROS_TYPES = {
-    bool: Parameter.Type.BOOL,
-    int: Parameter.Type.INTEGER,
-    float: Parameter.Type.DOUBLE,
-    str: Parameter.Type.STRING,
-}
 
 
 class EnvNode(Node):
@@ -56,20 +60,9 @@ class EnvNode(Node):
 
     def __init__(self) -> None:
         super().__init__("rl_env")
-        name = self.declare_parameter("env", "taxi").value
-        options = {}
-        for option in registry.option_specs(name).values():
-            default = DEFAULT_SEED if option.name == "seed" else option.default
-            if option.type is float:
-                default = float(default)
-            param = self.declare_parameter(option.name, default)
-            if param.type_ != _ROS_TYPES[option.type]:
-                raise TypeError(
-                    f"parameter {option.name!r} must be {option.type.__name__}, "
-                    f"got {param.type_.name.lower()}"
-                )
-            options[option.name] = param.value
-        self.env = registry.make(name, **options)
+        gym_id = self.declare_parameter("gym_id", "").value
+        self.env = self._make_gym(gym_id) if gym_id else self._make_domain()
+        reject_unknown_parameters(self)
 
         seeds = self.env.seed_experiences()
         self._description_pub = self.create_publisher(
@@ -88,10 +81,43 @@ class EnvNode(Node):
         for exp in seeds:
             self._seed_pub.publish(experience_to_msg(exp))
         self.get_logger().info(
-            f"serving {self.env.description.title!r} ({name}, {options}); "
-            f"{self.env.num_actions} actions, {len(seeds)} seed experiences"
+            f"serving {self.env.description.title!r}; {self.env.num_actions} actions, "
+            f"{self.env.description.num_states} features, {len(seeds)} seed experiences"
         )
         self._publish_state(0.0)
+
+    def _typed_parameter(self, name: str, default: Any) -> Any:
+        # rclpy fixes the parameter's type from the default and rejects an override of
+        # another type (InvalidParameterTypeException: exit code 2 in run_node)
+        return self.declare_parameter(name, default).value
+
+    def _make_domain(self) -> Environment:
+        name = self.declare_parameter("env", "taxi").value
+        options = {}
+        for option in registry.option_specs(name).values():
+            default = DEFAULT_SEED if option.name == "seed" else option.default
+            if option.type is float:
+                default = float(default)
+            options[option.name] = self._typed_parameter(option.name, default)
+        self.get_logger().info(f"domain {name!r} with options {options}")
+        return registry.make(name, **options)
+
+    def _make_gym(self, gym_id: str) -> Environment:
+        bounds = {}
+        for name in ("min_state", "max_state"):
+            self.declare_parameter(name, Parameter.Type.DOUBLE_ARRAY)
+            try:
+                bounds[name] = list(self.get_parameter(name).value)
+            except ParameterUninitializedException:
+                bounds[name] = None
+        return GymEnvironment(
+            gym_id,
+            max_reward=self._typed_parameter("max_reward", 1.0),
+            reward_range=self._typed_parameter("reward_range", 1.0),
+            stochastic=self._typed_parameter("stochastic", True),
+            seed=self._typed_parameter("seed", DEFAULT_SEED),
+            **bounds,
+        )
 
     def _publish_state(self, reward: float) -> None:
         self._state_pub.publish(
