@@ -1,0 +1,524 @@
+"""C4.5 decision trees over discrete outputs, built on error and partially rebuilt.
+
+The tree is trained incrementally. The first example builds it; afterwards each new example
+is routed to its leaf and, if fewer than 75% of that leaf's outputs equal the new one, the
+whole tree is rebuilt over all examples seen so far; otherwise only that leaf's counts grow.
+A rebuild starts at the root and keeps every node whose best split is still the same,
+searching again only below the children that received new examples since they were built.
+
+Splits test one input: ``x <= v`` or ``x == v`` for every value ``v`` seen at the node
+except the largest one. The criterion is the gain ratio (natural-log entropies); a node
+becomes a leaf when its outputs are all equal or no split reaches a gain ratio of 1e-4. A
+leaf predicts the empirical frequencies of the outputs that reached it.
+
+All building runs in numba-compiled functions over flat arrays (no per-node objects). Their
+randomness (skipped candidates, tie breaks) comes from a small splitmix64 stream seeded from
+the learner's numpy generator at every build.
+"""
+
+from __future__ import annotations
+
+import numba
+import numpy as np
+
+from rl_agent.models.flat_tree import FlatTree, find_leaf
+from rl_agent.models.learner import TreeLearner
+from rl_common.seeding import SeedLike
+
+#: Build modes of a node during a rebuild: search from scratch, search but reuse the old
+#: split and untouched subtrees when the best split is unchanged, copy the old subtree.
+_FULL, _CHECK, _KEEP = 0, 1, 2
+
+
+class DiscreteTreeLearner(TreeLearner):
+    """A tree learner whose leaves hold output values and counts (C4.5, stump)."""
+
+    discrete = True
+
+    def _check_input(self, x: np.ndarray) -> np.ndarray:
+        x = np.asarray(x, dtype=np.float64)
+        if x.shape != (self.n_inputs,):
+            raise ValueError(f"expected an input of shape ({self.n_inputs},), got {x.shape}")
+        if not np.isfinite(x).all():
+            raise ValueError("inputs must be finite")
+        return x
+
+    def predict(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Return the distinct outputs seen in the leaf of ``x`` and their frequencies.
+
+        Raises:
+            ValueError: if ``x`` does not have shape ``(n_inputs,)`` or is not finite.
+        """
+        x = self._check_input(x)
+        if self.n_examples == 0:
+            return np.zeros(0), np.zeros(0)
+        tree = self.tree
+        j = tree.find_leaf(x)
+        lo, hi = tree.start[j], tree.start[j + 1]
+        counts = tree.counts[lo:hi]
+        return tree.values[lo:hi].copy(), counts / counts.sum()
+
+
+class C45Tree(DiscreteTreeLearner):
+    """A C4.5 tree rebuilt on prediction errors, as the release's ``C45Tree`` (mode 1).
+
+    Args:
+        n_inputs: length of every input vector.
+        feat_pct: probability of skipping each (input, value) split candidate, both of its
+            test types at once, redrawn at every build (the release: 0.2 in forests).
+        seed: random stream (candidate skipping, tie breaks).
+        min_gain_ratio: a node whose best gain ratio is below this becomes a leaf (1e-4).
+        tie_margin: candidates whose gain ratios differ by less than this tie, and a tie is
+            broken uniformly at random. The release's C4.5 code sets 0 (the first best
+            candidate in scan order wins, no randomness); the default 1e-9 makes exactly
+            equal ratios, up to rounding, tie as the paper describes.
+        equal_splits: also try ``x == v`` tests (the release: always on).
+        error_threshold: rebuild when the new output's frequency in its leaf is below this
+            (0.75).
+        partial_rebuild: reuse unchanged splits and subtrees on rebuilds (the release's
+            behaviour); False rebuilds the whole tree every time. With ``feat_pct=0`` and
+            ``tie_margin=0`` both give identical trees.
+
+    Attributes:
+        split_searches: number of nodes whose split was searched so far (a diagnostic of how
+            much partial rebuilds save).
+    """
+
+    def __init__(
+        self,
+        n_inputs: int,
+        *,
+        feat_pct: float = 0.0,
+        seed: SeedLike = None,
+        min_gain_ratio: float = 1e-4,
+        tie_margin: float = 1e-9,
+        equal_splits: bool = True,
+        error_threshold: float = 0.75,
+        partial_rebuild: bool = True,
+    ) -> None:
+        super().__init__(n_inputs, feat_pct=feat_pct, seed=seed)
+        if tie_margin < 0:
+            raise ValueError(f"tie_margin must be >= 0, got {tie_margin}")
+        self.min_gain_ratio = float(min_gain_ratio)
+        self.tie_margin = float(tie_margin)
+        self.equal_splits = bool(equal_splits)
+        self.error_threshold = float(error_threshold)
+        self.partial_rebuild = bool(partial_rebuild)
+        self.split_searches = 0
+        # Examples each node held when it was last built (leaf counts grow without rebuilds).
+        self._built_n = np.zeros(0, dtype=np.int64)
+        # The distinct outputs so far, ascending, and the class id of each example (what
+        # np.unique(data.y, return_inverse=True) gives), extended as examples arrive.
+        self._classes = np.zeros(0)
+        self._cls = np.zeros(0, dtype=np.int64)
+
+    def _learn(self, first: int) -> bool:
+        if self.n_examples == first:
+            return False
+        if first > 0:
+            tree = self.tree
+            leaf_n, counts = tree.leaf_n.copy(), tree.counts.copy()
+            wrong = absorb(
+                tree.feature, tree.threshold, tree.equal, tree.left, tree.right, tree.leaf,
+                tree.start, tree.values, leaf_n, counts, self.data.X, self.data.y, first,
+                self.error_threshold,
+            )
+            if wrong < 0:
+                # Replace, not mutate, so that a published tree never changes under a reader.
+                # (dataclasses.replace, without its per-call field introspection)
+                new = FlatTree.__new__(FlatTree)
+                new.__dict__.update(tree.__dict__, leaf_n=leaf_n, counts=counts)
+                self.tree = new
+                return True
+        self._rebuild()
+        return True
+
+    def _class_ids(self) -> tuple[np.ndarray, np.ndarray]:
+        """Return the distinct outputs (ascending) and every example's index among them."""
+        y = self.data.y
+        done = self._cls.size
+        if done < y.size:
+            new = y[done:]
+            ids = np.searchsorted(self._classes, new)
+            if (ids < self._classes.size).all() and (self._classes[ids] == new).all():
+                self._cls = np.concatenate([self._cls, ids])
+            else:  # a new output value: renumber all
+                self._classes, cls = np.unique(y, return_inverse=True)
+                self._cls = cls.astype(np.int64).ravel()
+        return self._classes, self._cls
+
+    def _rebuild(self) -> None:
+        classes, cls = self._class_ids()
+        old = self.tree
+        partial = self.partial_rebuild and self._built_n.size > 0
+        (feature, threshold, equal, left, right, leaf, built_n, leaf_n, start, value_ids,
+         counts, searched) = build(
+            self.data.X, cls, classes.size, self.feat_pct, self.tie_margin,
+            self.min_gain_ratio, self.equal_splits, seed_state(self.rng),
+            old.feature, old.threshold, old.equal, old.left, old.right, self._built_n, partial,
+        )
+        self.tree = FlatTree(
+            feature=feature, threshold=threshold, equal=equal, left=left, right=right,
+            leaf=leaf, leaf_n=leaf_n, start=start, values=classes[value_ids], counts=counts,
+        )
+        self._built_n = built_n
+        self.split_searches += int(searched)
+        self.rebuilds += 1
+
+
+def seed_state(rng: np.random.Generator) -> np.ndarray:
+    """Return a fresh splitmix64 state drawn from ``rng``."""
+    return np.array([rng.integers(2**63)], dtype=np.uint64)
+
+
+@numba.njit(nogil=True, cache=True)
+def uniform(state):  # pragma: no cover (compiled)
+    """Advance the splitmix64 ``state`` (a one-element uint64 array); return a float in [0, 1)."""
+    state[0] += np.uint64(0x9E3779B97F4A7C15)
+    z = state[0]
+    z = (z ^ (z >> np.uint64(30))) * np.uint64(0xBF58476D1CE4E5B9)
+    z = (z ^ (z >> np.uint64(27))) * np.uint64(0x94D049BB133111EB)
+    z = z ^ (z >> np.uint64(31))
+    return (z >> np.uint64(11)) * (1.0 / 9007199254740992.0)
+
+
+@numba.njit(nogil=True, cache=True)
+def gain_ratio(left_counts, n_left, total_counts, n, info_all):  # pragma: no cover
+    """Return the gain ratio of splitting ``n`` examples into ``n_left`` and the rest.
+
+    ``left_counts`` and ``total_counts`` count the examples of each output class on the left
+    and in all; ``info_all`` is the entropy of ``total_counts``. Empty classes contribute
+    nothing (no log 0) and a split with an empty side scores 0 (no division by 0).
+    """
+    n_right = n - n_left
+    if n_left == 0 or n_right == 0:
+        return 0.0
+    info_left = 0.0
+    info_right = 0.0
+    for k in range(total_counts.size):
+        cl = left_counts[k]
+        cr = total_counts[k] - cl
+        if cl > 0:
+            p = cl / n_left
+            info_left -= p * np.log(p)
+        if cr > 0:
+            p = cr / n_right
+            info_right -= p * np.log(p)
+    p_left = n_left / n
+    p_right = n_right / n
+    gain = info_all - (p_left * info_left + p_right * info_right)
+    split_info = -(p_left * np.log(p_left) + p_right * np.log(p_right))
+    return gain / split_info if split_info > 0.0 else 0.0
+
+
+@numba.njit(nogil=True, cache=True)
+def entropy(counts, n):  # pragma: no cover (compiled)
+    """Return the natural-log entropy of class ``counts`` summing to ``n``."""
+    info = 0.0
+    for k in range(counts.size):
+        if counts[k] > 0:
+            p = counts[k] / n
+            info -= p * np.log(p)
+    return info
+
+
+@numba.njit(nogil=True, cache=True)
+def is_better(ratio, best, n_ties, margin, state):  # pragma: no cover (compiled)
+    """Decide whether candidate ``ratio`` replaces ``best``; return (replace, new n_ties).
+
+    Within ``margin`` of the best it is a tie, kept with probability 1 / (ties so far), which
+    makes the choice uniform among tied candidates.
+    """
+    if abs(best - ratio) < margin:
+        n_ties += 1
+        return uniform(state) < 1.0 / n_ties, n_ties
+    if ratio > best:
+        return True, 1
+    return False, n_ties
+
+
+@numba.njit(nogil=True, cache=True)
+def _slots(X):  # noqa: N803  # pragma: no cover (compiled)
+    """Return (slot, uniq, offset): a numbering of the distinct values of every input.
+
+    The distinct values of input ``dim``, ascending, get the consecutive slots
+    ``offset[dim] .. offset[dim + 1] - 1``; ``slot[i, dim]`` is the slot of ``X[i, dim]``
+    and ``uniq[s]`` the value of slot ``s``. Columns of integers in a short range (one-hot,
+    small counters) are numbered by a table lookup, other columns by a sort.
+    """
+    n, d = X.shape
+    slot = np.empty((n, d), dtype=np.int64)
+    uniq = np.empty(n * d)
+    offset = np.zeros(d + 1, dtype=np.int64)
+    table = np.empty(2 * n + 2, dtype=np.int64)
+    k = 0
+    for dim in range(d):
+        offset[dim] = k
+        lo_v = X[0, dim]
+        hi_v = lo_v
+        integral = True
+        for i in range(n):
+            v = X[i, dim]
+            if v != np.floor(v):
+                integral = False
+                break
+            if v < lo_v:
+                lo_v = v
+            elif v > hi_v:
+                hi_v = v
+        if integral and hi_v - lo_v < table.size:
+            span = int(hi_v - lo_v) + 1
+            table[:span] = -1
+            for i in range(n):
+                table[int(X[i, dim] - lo_v)] = 0
+            for t in range(span):
+                if table[t] == 0:
+                    table[t] = k
+                    k += 1
+            for i in range(n):
+                s = table[int(X[i, dim] - lo_v)]
+                slot[i, dim] = s
+                uniq[s] = X[i, dim]  # a value of the data (as a sort would give -0.0)
+        else:
+            order = np.argsort(X[:, dim])
+            prev = 0.0
+            for i in range(n):
+                v = X[order[i], dim]
+                if i == 0 or v != prev:
+                    uniq[k] = v
+                    prev = v
+                    k += 1
+                slot[order[i], dim] = k - 1
+    offset[d] = k
+    return slot, uniq, offset
+
+
+@numba.njit(nogil=True, cache=True)
+def _best_split(
+    slot, uniq, offset, cls, idx, lo, hi, total, info_all, feat_pct, margin, equal_splits,
+    state, hist, seen, present, below,
+):  # pragma: no cover (compiled)
+    """Return (gain ratio, input, value, is_equal) of the best split of ``idx[lo:hi]``.
+
+    The gain ratio is -1 when no candidate was tried. The values of each input are visited
+    in ascending order through class histograms per value (``_slots``): ``hist`` (slots x
+    classes) and ``seen`` (slots) are given zeroed and left zeroed; ``present`` and
+    ``below`` are scratch space.
+    """
+    m = hi - lo
+    n_classes = total.size
+    d = slot.shape[1]
+    best, best_dim, best_val, best_eq = -1.0, -1, 0.0, 0
+    n_ties = 0
+    for i in range(lo, hi):
+        e = idx[i]
+        c = cls[e]
+        r_e = slot[e]
+        for dim in range(d):
+            r = r_e[dim]
+            seen[r] += 1
+            hist[r * n_classes + c] += 1
+    for dim in range(d):
+        # The slots present at the node in ascending order: scan the input's slots when
+        # they are few, else collect the present ones from the examples and sort them.
+        r0, r1 = offset[dim], offset[dim + 1]
+        n_present = 0
+        if r1 - r0 <= 4 * m + 16:
+            for r in range(r0, r1):
+                if seen[r] > 0:
+                    present[n_present] = r
+                    n_present += 1
+        else:
+            for i in range(lo, hi):
+                r = slot[idx[i], dim]
+                if seen[r] > 0:
+                    present[n_present] = r
+                    n_present += 1
+                    seen[r] = -seen[r]  # mark as collected
+            for p in range(n_present):
+                seen[present[p]] = -seen[present[p]]
+            present[:n_present].sort()
+        below[:] = 0
+        n_below = 0
+        for p in range(n_present - 1):  # the largest value is no cut
+            r = present[p]
+            base = r * n_classes
+            for k in range(n_classes):
+                below[k] += hist[base + k]
+            n_group = seen[r]
+            n_below += n_group
+            if feat_pct == 0.0 or uniform(state) >= feat_pct:
+                v = uniq[r]
+                ratio = gain_ratio(below, n_below, total, m, info_all)
+                take, n_ties = is_better(ratio, best, n_ties, margin, state)
+                if take:
+                    best, best_dim, best_val, best_eq = ratio, dim, v, 0
+                # x == min splits the node as x <= min does: tried once, as the cut.
+                if equal_splits and p > 0:
+                    ratio = gain_ratio(hist[base : base + n_classes], n_group, total, m,
+                                       info_all)
+                    take, n_ties = is_better(ratio, best, n_ties, margin, state)
+                    if take:
+                        best, best_dim, best_val, best_eq = ratio, dim, v, 1
+        for p in range(n_present):
+            r = present[p]
+            seen[r] = 0
+            base = r * n_classes
+            for k in range(n_classes):
+                hist[base + k] = 0
+    return best, best_dim, best_val, best_eq
+
+
+@numba.njit(nogil=True, cache=True)
+def _partition(X, idx, buf, lo, hi, dim, value, is_equal):  # pragma: no cover (compiled)
+    """Reorder ``idx[lo:hi]`` stably so that the examples passing the test come first.
+
+    Return the index where the failing ones start.
+    """
+    n_pass = 0
+    n_fail = 0
+    for i in range(lo, hi):
+        x = X[idx[i], dim]
+        passes = x == value if is_equal else x <= value
+        if passes:
+            idx[lo + n_pass] = idx[i]
+            n_pass += 1
+        else:
+            buf[n_fail] = idx[i]
+            n_fail += 1
+    for i in range(n_fail):
+        idx[lo + n_pass + i] = buf[i]
+    return lo + n_pass
+
+
+@numba.njit(nogil=True, cache=True)
+def build(
+    X, cls, n_classes, feat_pct, margin, min_gain_ratio, equal_splits, state,  # noqa: N803
+    old_feature, old_threshold, old_equal, old_left, old_right, old_built, partial,
+):  # pragma: no cover (compiled)
+    """Build a C4.5 tree over all examples, optionally reusing parts of an old tree.
+
+    ``cls`` holds each example's output class (0 .. ``n_classes`` - 1). With ``partial``,
+    a node whose best split equals the old node's keeps it, and each child that holds no
+    more examples than the old child was built with is copied from the old tree without a
+    search (the same examples give the same subtree).
+
+    Return the node arrays (feature, threshold, equal, left, right, leaf, built_n), the leaf
+    arrays (leaf_n, start, class ids, counts) and the number of split searches.
+    """
+    n = X.shape[0]
+    cap = 2 * n - 1
+    feature = np.full(cap, -1, dtype=np.int64)
+    threshold = np.zeros(cap)
+    equal = np.zeros(cap, dtype=np.int8)
+    left = np.full(cap, -1, dtype=np.int64)
+    right = np.full(cap, -1, dtype=np.int64)
+    leaf = np.full(cap, -1, dtype=np.int64)
+    built_n = np.zeros(cap, dtype=np.int64)
+    leaf_n = np.zeros(n, dtype=np.int64)
+    start = np.zeros(n + 1, dtype=np.int64)
+    value_ids = np.zeros(n, dtype=np.int64)
+    counts = np.zeros(n)
+    idx = np.arange(n)
+    buf = np.empty(n, dtype=np.int64)
+    total = np.zeros(n_classes, dtype=np.int64)
+    # Scratch space of the split searches, allocated once per build.
+    slot, uniq, offset = _slots(X)
+    n_slots = offset[-1]
+    hist = np.zeros(n_slots * n_classes, dtype=np.int64)
+    seen = np.zeros(n_slots, dtype=np.int64)
+    present = np.empty(n, dtype=np.int64)
+    below = np.zeros(n_classes, dtype=np.int64)
+    # Stack of pending nodes: node id, example range, old node id, build mode.
+    s_node = np.empty(cap, dtype=np.int64)
+    s_lo = np.empty(cap, dtype=np.int64)
+    s_hi = np.empty(cap, dtype=np.int64)
+    s_old = np.empty(cap, dtype=np.int64)
+    s_mode = np.empty(cap, dtype=np.int64)
+    s_node[0], s_lo[0], s_hi[0] = 0, 0, n
+    s_old[0], s_mode[0] = (0, _CHECK) if partial else (-1, _FULL)
+    top = 1
+    n_nodes, n_leaves, n_values, searched = 1, 0, 0, 0
+    while top > 0:
+        top -= 1
+        node, lo, hi, old, mode = s_node[top], s_lo[top], s_hi[top], s_old[top], s_mode[top]
+        built_n[node] = hi - lo
+        total[:] = 0
+        for i in range(lo, hi):
+            total[cls[idx[i]]] += 1
+        split = False
+        if mode == _KEEP:
+            split = old_feature[old] >= 0
+            dim, value, is_equal = old_feature[old], old_threshold[old], old_equal[old]
+        elif np.count_nonzero(total) > 1:
+            searched += 1
+            ratio, dim, value, is_equal = _best_split(
+                slot, uniq, offset, cls, idx, lo, hi, total, entropy(total, hi - lo),
+                feat_pct, margin, equal_splits, state, hist, seen, present, below,
+            )
+            split = ratio >= min_gain_ratio
+        if not split:
+            leaf[node] = n_leaves
+            leaf_n[n_leaves] = hi - lo
+            for k in range(n_classes):
+                if total[k] > 0:
+                    value_ids[n_values] = k
+                    counts[n_values] = total[k]
+                    n_values += 1
+            n_leaves += 1
+            start[n_leaves] = n_values
+            continue
+        mid = _partition(X, idx, buf, lo, hi, dim, value, is_equal)
+        feature[node], threshold[node], equal[node] = dim, value, is_equal
+        left[node], right[node] = n_nodes, n_nodes + 1
+        n_nodes += 2
+        reuse = mode == _KEEP or (
+            mode == _CHECK
+            and old_feature[old] == dim
+            and old_threshold[old] == value
+            and old_equal[old] == is_equal
+        )
+        # Push the right child first so that the left one is numbered and built first.
+        for child, c_lo, c_hi, c_old in (
+            (right[node], mid, hi, old_right[old] if reuse else -1),
+            (left[node], lo, mid, old_left[old] if reuse else -1),
+        ):
+            s_node[top], s_lo[top], s_hi[top], s_old[top] = child, c_lo, c_hi, c_old
+            if not reuse:
+                s_mode[top] = _FULL
+            elif mode == _KEEP or c_hi - c_lo <= old_built[c_old]:
+                s_mode[top] = _KEEP
+            else:
+                s_mode[top] = _CHECK
+            top += 1
+    return (
+        feature[:n_nodes].copy(), threshold[:n_nodes].copy(), equal[:n_nodes].copy(),
+        left[:n_nodes].copy(), right[:n_nodes].copy(), leaf[:n_nodes].copy(),
+        built_n[:n_nodes].copy(), leaf_n[:n_leaves].copy(), start[: n_leaves + 1].copy(),
+        value_ids[:n_values].copy(), counts[:n_values].copy(), searched,
+    )
+
+
+@numba.njit(nogil=True, cache=True)
+def absorb(
+    feature, threshold, equal, left, right, leaf, start, values, leaf_n, counts,
+    X, y, first, error_threshold,  # noqa: N803
+):  # pragma: no cover (compiled)
+    """Add examples ``first ..`` to the counts of their leaves while the tree predicts them.
+
+    An example is predicted when its output's frequency in its leaf is at least
+    ``error_threshold``. Return the index of the first example that is not (the tree must
+    then be rebuilt; ``leaf_n`` and ``counts`` are partly updated), or -1.
+    """
+    for i in range(first, X.shape[0]):
+        j = find_leaf(feature, threshold, equal, left, right, leaf, X[i])
+        hit = -1
+        for k in range(start[j], start[j + 1]):
+            if values[k] == y[i]:
+                hit = k
+                break
+        if hit < 0 or counts[hit] < error_threshold * leaf_n[j]:
+            return i
+        counts[hit] += 1.0
+        leaf_n[j] += 1
+    return -1

@@ -1,0 +1,223 @@
+"""The factored model: one forest per state feature, plus reward and termination forests.
+
+Inputs of every forest: the state features, then the k-action history (one-hot per past
+action, oldest first; all zeros before the first action of an episode), then a one-hot of
+the action. Each feature's forest predicts its next value (relative transitions: the
+change, added back at prediction) independently of the others.
+
+The next-state distribution is the product of the per-feature distributions. Enumerating
+that product blows up exponentially with the number of features, so branches whose
+probability falls below ``min_prob`` are dropped as they are built (at most 1/min_prob
+survive each feature) and the survivors are renormalised (docs/models.md).
+"""
+
+from __future__ import annotations
+
+import copy
+from collections.abc import Callable, Sequence
+
+import numpy as np
+
+from rl_agent.models.c45 import C45Tree
+from rl_agent.models.forest import Combination, Forest
+from rl_agent.models.learner import TreeLearner
+from rl_agent.models.linear_splits import LinearSplitsTree
+from rl_agent.models.m5 import M5Tree
+from rl_agent.models.model import Model, Prediction, unknown_prediction
+from rl_agent.models.packed import PackedModel, pack, query_packed
+from rl_agent.models.stump import Stump
+from rl_common import EnvDescription, Experience
+from rl_common.seeding import SeedLike, make_rng
+
+#: The release's tree threshold, as a fraction of each output's range.
+TREE_RANGE_PCT = 0.0001
+#: Probability that a forest skips each split candidate at each build.
+FOREST_FEAT_PCT = 0.2
+
+
+def _learner_factory(learner: str, output_range: float, feat_pct: float) -> Callable:
+    makers: dict[str, Callable[[int, np.random.Generator], TreeLearner]] = {
+        "c45": lambda n, rng: C45Tree(n, feat_pct=feat_pct, seed=rng),
+        "stump": lambda n, rng: Stump(n, feat_pct=feat_pct, seed=rng),
+        "m5": lambda n, rng: M5Tree(
+            n, output_range=output_range, all_features=True, feat_pct=feat_pct, seed=rng
+        ),
+        "m5subtree": lambda n, rng: M5Tree(
+            n, output_range=output_range, all_features=False, feat_pct=feat_pct, seed=rng
+        ),
+        "linear_splits": lambda n, rng: LinearSplitsTree(
+            n, output_range=output_range, feat_pct=feat_pct, seed=rng
+        ),
+    }
+    try:
+        return makers[learner]
+    except KeyError:
+        raise ValueError(
+            f"unknown learner {learner!r}; valid learners: {', '.join(sorted(makers))}"
+        ) from None
+
+
+#: Names accepted by ``FactoredModel(learner=...)``.
+LEARNERS = ("c45", "linear_splits", "m5", "m5subtree", "stump")
+
+
+class FactoredModel(Model):
+    """TEXPLORE's model of the environment, learnt from experiences.
+
+    Args:
+        description: the environment's description (feature ranges, reward range, actions,
+            episodic, stochastic).
+        learner: tree kind, one of :data:`LEARNERS` (``c45`` for discrete domains, ``m5``
+            for continuous ones).
+        n_trees: trees per forest (1: a single tree; TEXPLORE uses 5).
+        combination: how a forest combines its trees (see :class:`Combination`).
+        relative: predict the change of each feature rather than its next value.
+        history: number of past actions in the inputs (k, for delayed domains).
+        m: known threshold (used by the confidence of single trees).
+        min_prob: next-state branches less likely than this are dropped.
+        seed: random stream of the forests.
+    """
+
+    def __init__(
+        self,
+        description: EnvDescription,
+        *,
+        learner: str = "c45",
+        n_trees: int = 5,
+        combination: Combination | str = Combination.AVERAGE,
+        relative: bool = True,
+        history: int = 0,
+        m: int = 5,
+        min_prob: float = 1e-3,
+        seed: SeedLike = None,
+    ) -> None:
+        if history < 0:
+            raise ValueError(f"history must be >= 0, got {history}")
+        self.description = description
+        self.n_features = description.num_states
+        self.num_actions = description.num_actions
+        self.relative = relative
+        self.history = history
+        self.min_prob = min_prob
+        self.rng = make_rng(seed)
+        self.n_inputs = self.n_features + (history + 1) * self.num_actions
+        feat_pct = FOREST_FEAT_PCT if n_trees > 1 else 0.0
+        ranges = np.maximum(description.max_state - description.min_state, 1e-12)
+        outputs = [*ranges, max(description.reward_range, 1e-12)]
+        if description.episodic:
+            outputs.append(1.0)
+        self.forests = []
+        for out_range in outputs:
+            make_tree = _learner_factory(learner, float(out_range), feat_pct)
+            threshold = TREE_RANGE_PCT * out_range
+            continuous = learner != "c45" and learner != "stump"
+            self.forests.append(
+                Forest(
+                    make_tree,
+                    self.n_inputs,
+                    n_trees=n_trees,
+                    combination=combination,
+                    merge_threshold=threshold,
+                    noise=0.2 * threshold if continuous and not description.stochastic else 0.0,
+                    output_range=float(out_range),
+                    m=m,
+                    seed=self.rng,
+                )
+            )
+        self.feature_forests = self.forests[: self.n_features]
+        self.reward_forest = self.forests[self.n_features]
+        self.terminal_forest = self.forests[-1] if description.episodic else None
+        self.n_experiences = 0
+        self._packed: PackedModel | None = None
+
+    def inputs(self, state: np.ndarray, action: int, history: Sequence[int] = ()) -> np.ndarray:
+        """Return the forests' input vector for ``(state, history, action)``.
+
+        ``history`` holds the last k actions, oldest first; fewer than k (the start of an
+        episode) leave the missing oldest slots all zero.
+
+        Raises:
+            ValueError: for a wrong-length or non-finite state, an out-of-range action, or
+                a history longer than k.
+        """
+        state = np.asarray(state, dtype=np.float64)
+        if state.shape != (self.n_features,) or not np.isfinite(state).all():
+            raise ValueError(
+                f"state must be {self.n_features} finite numbers, got {state.tolist()}"
+            )
+        if not 0 <= action < self.num_actions:
+            raise ValueError(f"action {action} is out of range [0, {self.num_actions})")
+        if len(history) > self.history:
+            raise ValueError(f"history holds {len(history)} actions; k is {self.history}")
+        x = np.zeros(self.n_inputs)
+        x[: self.n_features] = state
+        offset = self.n_features + (self.history - len(history)) * self.num_actions
+        for past in history:
+            if not 0 <= past < self.num_actions:
+                raise ValueError(f"history action {past} is out of range")
+            x[offset + past] = 1.0
+            offset += self.num_actions
+        x[self.n_features + self.history * self.num_actions + action] = 1.0
+        return x
+
+    def update(
+        self,
+        experiences: Sequence[Experience],
+        histories: Sequence[Sequence[int]] | None = None,
+    ) -> bool:
+        """Train on ``experiences``; ``histories[i]`` is the history before experience i.
+
+        Terminal transitions train only the reward and termination forests.
+
+        Returns:
+            True if any forest changed.
+        """
+        if not experiences:
+            return False
+        if histories is None:
+            histories = [()] * len(experiences)
+        X = np.array(  # noqa: N806
+            [self.inputs(e.state, e.action, h) for e, h in zip(experiences, histories, strict=True)]
+        )
+        rewards = np.array([e.reward for e in experiences])
+        terminal = np.array([e.terminal for e in experiences], dtype=bool)
+        changed = self.reward_forest.add_batch(X, rewards)
+        if self.terminal_forest is not None:
+            changed |= self.terminal_forest.add_batch(X, terminal.astype(np.float64))
+        live = ~terminal
+        if live.any():
+            nxt = np.array([e.next_state for e in experiences])[live]
+            if self.relative:
+                nxt = nxt - X[live, : self.n_features]
+            for i, forest in enumerate(self.feature_forests):
+                changed |= forest.add_batch(X[live], nxt[:, i])
+        self.n_experiences += len(experiences)
+        self._packed = None  # repacked at the next query
+        return changed
+
+    def query(self, state: np.ndarray, action: int, history: Sequence[int] = ()) -> Prediction:
+        """Return the prediction for ``action`` in ``state`` after ``history``.
+
+        Answered by one compiled call over the packed forests (:mod:`.packed`): reward and
+        termination probability are the means of their forests' distributions; the
+        confidence is (reward + termination + every feature's confidence) / (n + 2).
+
+        Raises:
+            ValueError: as :meth:`inputs`.
+        """
+        x = self.inputs(state, action, history)
+        if self.reward_forest.n_examples == 0:
+            return unknown_prediction(x[: self.n_features])
+        if self._packed is None:
+            self._packed = pack(self)
+        states, probs, reward, terminal, confidence = query_packed(self._packed, x)
+        return Prediction(states, probs, float(reward), float(terminal), float(confidence), True)
+
+    def copy(self) -> FactoredModel:
+        """Return an independent model: training the copy leaves this one unchanged."""
+        return copy.deepcopy(self)
+
+    @property
+    def nbytes(self) -> int:
+        """Bytes held by every forest."""
+        return sum(f.nbytes for f in self.forests)

@@ -1,0 +1,329 @@
+import time
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from sklearn.tree import DecisionTreeClassifier
+
+from rl_agent.models.c45 import C45Tree
+from rl_env.envs.taxi import Taxi
+
+
+def taxi_sweep():
+    """Every non-terminal Taxi state x action: inputs (state + one-hot action), next states."""
+    env = Taxi(stochastic=False, seed=0)
+    inputs, nexts = [], []
+    for ns in range(5):
+        for ew in range(5):
+            for passenger in range(5):
+                for destination in range(4):
+                    if passenger == destination:
+                        continue
+                    for action in range(6):
+                        env.ns, env.ew = ns, ew
+                        env.passenger, env.destination = passenger, destination
+                        state = env.sensation()
+                        env.apply(action)
+                        inputs.append(np.concatenate([state, np.eye(6)[action]]))
+                        nexts.append(env.sensation())
+    return np.array(inputs), np.array(nexts)
+
+
+def noisy_task(n, rng, noise=0.2):
+    """Discrete inputs in 0..4; the class depends on two of them, flipped with prob noise."""
+    X = rng.integers(0, 5, size=(n, 4)).astype(float)
+    clean = np.where(X[:, 0] == 2, 2.0, (X[:, 1] <= 1).astype(float))
+    noisy = np.where(rng.random(n) < noise, rng.integers(0, 3, n).astype(float), clean)
+    return X, clean, noisy
+
+
+def predict_mode(tree, X):
+    out = []
+    for x in X:
+        values, probs = tree.predict(x)
+        out.append(values[np.argmax(probs)])
+    return np.array(out)
+
+
+def arrays(tree):
+    t = tree.tree
+    return [t.feature, t.threshold, t.equal, t.left, t.right, t.leaf, t.leaf_n, t.start,
+            t.values, t.counts]
+
+
+def test_learns_deterministic_taxi_exactly():
+    X, nexts = taxi_sweep()
+    order = np.random.default_rng(0).permutation(len(X))
+    for feature in range(4):
+        y = nexts[:, feature] - X[:, feature]
+        tree = C45Tree(10, seed=feature)
+        for i in order[:300]:  # one at a time (build on error), then in batches
+            tree.add(X[i], y[i])
+        for chunk in np.array_split(order[300:], 9):
+            tree.add_batch(X[chunk], y[chunk])
+        for x, target in zip(X, y, strict=True):
+            values, probs = tree.predict(x)
+            assert values.tolist() == [target] and probs.tolist() == [1.0]
+        assert tree.tree.leaf_n.sum() == len(X)
+
+
+def test_build_on_error_skips_rebuilds_of_known_examples():
+    X, nexts = taxi_sweep()
+    y = nexts[:, 0] - X[:, 0]
+    tree = C45Tree(10, seed=0)
+    for x, target in zip(X, y, strict=True):
+        tree.add(x, target)
+    rebuilds, structure = tree.rebuilds, tree.tree.feature.copy()
+    assert 1 < rebuilds < len(X) // 10
+    for x, target in zip(X[:500], y[:500], strict=True):
+        assert tree.add(x, target)  # counts change, so the tree reports a change
+    assert tree.rebuilds == rebuilds
+    np.testing.assert_array_equal(tree.tree.feature, structure)
+    assert tree.leaf_count(X[0]) >= 2
+    tree.add(X[0], y[0] + 7.0)  # a contradiction rebuilds
+    assert tree.rebuilds == rebuilds + 1
+    values, probs = tree.predict(X[0])
+    assert y[0] + 7.0 in values.tolist()
+
+
+def test_equal_split_chosen_for_a_single_value():
+    X = np.repeat(np.arange(5.0), 4)[:, None]
+    y = (X[:, 0] == 2).astype(float)
+    tree = C45Tree(1, seed=0)
+    tree.add_batch(X, y)
+    t = tree.tree
+    assert (t.feature[0], t.threshold[0], t.equal[0]) == (0, 2.0, 1)
+    assert t.n_leaves == 2
+    cuts_only = C45Tree(1, seed=0, equal_splits=False)
+    cuts_only.add_batch(X, y)
+    assert cuts_only.tree.n_leaves == 3 and not cuts_only.tree.equal.any()
+    for x, target in zip(X, y, strict=True):
+        assert tree.predict(x)[0].tolist() == [target]
+        assert cuts_only.predict(x)[0].tolist() == [target]
+
+
+def test_cut_split_chosen_for_a_threshold():
+    X = np.arange(10.0)[:, None]
+    y = (X[:, 0] > 6).astype(float)
+    tree = C45Tree(1, seed=0)
+    tree.add_batch(X, y)
+    t = tree.tree
+    assert (t.feature[0], t.threshold[0], t.equal[0], t.n_leaves) == (0, 6.0, 0, 2)
+
+
+def test_criterion_is_gain_ratio_not_gain():
+    # Input 0 has the larger information gain (0.086 vs 0.055), input 1 the larger gain
+    # ratio (0.168 vs 0.125) because it splits off a single example.
+    y = np.array([1, 1, 1, 1, 0, 0, 0, 0, 1, 1], dtype=float)
+    X = np.stack([np.arange(10) >= 5, np.arange(10) >= 1], axis=1).astype(float)
+    tree = C45Tree(2, seed=0)
+    tree.add_batch(X, y)
+    assert (tree.tree.feature[0], tree.tree.threshold[0]) == (1, 0.0)
+
+
+def test_ties_broken_at_random_or_by_scan_order():
+    X = np.repeat(np.arange(4.0), 3)[:, None].repeat(2, axis=1)  # two identical inputs
+    y = (X[:, 0] >= 2).astype(float)
+    roots = set()
+    for seed in range(12):
+        tree = C45Tree(2, seed=seed)
+        tree.add_batch(X, y)
+        roots.add(int(tree.tree.feature[0]))
+        first = C45Tree(2, seed=seed, tie_margin=0.0)
+        first.add_batch(X, y)
+        assert first.tree.feature[0] == 0
+    assert roots == {0, 1}
+
+
+def test_rebuild_threshold_is_three_quarters():
+    tree = C45Tree(1, seed=0)
+    tree.add_batch(np.zeros((4, 1)), np.array([1.0, 1.0, 1.0, 2.0]))  # one mixed leaf
+    assert tree.rebuilds == 1
+    tree.add(np.zeros(1), 1.0)  # 3 of 4 agree: no rebuild, counts grow
+    assert tree.rebuilds == 1
+    np.testing.assert_array_equal(tree.predict(np.zeros(1))[1], [0.8, 0.2])
+    tree.add(np.zeros(1), 2.0)  # 1 of 5 agree: rebuild
+    assert tree.rebuilds == 2 and tree.leaf_count(np.zeros(1)) == 6
+
+
+def test_feat_pct_changes_trees_but_they_stay_valid():
+    rng = np.random.default_rng(3)
+    X, _, y = noisy_task(400, rng)
+    plain = C45Tree(4, seed=0)
+    plain.add_batch(X, y)
+    differ = 0
+    for seed in range(5):
+        tree = C45Tree(4, feat_pct=0.5, seed=seed)
+        tree.add_batch(X, y)
+        t = tree.tree
+        differ += t.n_nodes != plain.tree.n_nodes or not np.array_equal(
+            t.threshold, plain.tree.threshold
+        )
+        assert t.leaf_n.sum() == len(X) and t.counts.sum() == len(X)
+        for x, target in zip(X, y, strict=True):
+            values, probs = tree.predict(x)
+            assert target in values.tolist()
+            assert (probs > 0).all() and np.isclose(probs.sum(), 1.0)
+    assert differ >= 4
+
+
+def test_same_seed_same_tree():
+    X, _, y = noisy_task(300, np.random.default_rng(4))
+    a, b = C45Tree(4, feat_pct=0.2, seed=9), C45Tree(4, feat_pct=0.2, seed=9)
+    for x, target in zip(X, y, strict=True):
+        a.add(x, target)
+        b.add(x, target)
+    for u, v in zip(arrays(a), arrays(b), strict=True):
+        np.testing.assert_array_equal(u, v)
+
+
+def test_partial_and_full_rebuilds_identical_without_randomness():
+    # With feat_pct = 0 and tie_margin = 0 a build is a deterministic function of the
+    # examples, so a reused subtree equals the one a full rebuild would grow.
+    X, _, y = noisy_task(500, np.random.default_rng(5), noise=0.3)
+    partial = C45Tree(4, seed=0, tie_margin=0.0)
+    full = C45Tree(4, seed=1, tie_margin=0.0, partial_rebuild=False)
+    for x, target in zip(X, y, strict=True):
+        partial.add(x, target)
+        full.add(x, target)
+        for u, v in zip(arrays(partial), arrays(full), strict=True):
+            np.testing.assert_array_equal(u, v)
+    assert partial.rebuilds == full.rebuilds > 50
+    assert partial.split_searches < 0.7 * full.split_searches
+
+
+def test_accuracy_close_to_sklearn():
+    rng = np.random.default_rng(6)
+    X, _, y = noisy_task(1000, rng)
+    X_test, clean_test, _ = noisy_task(2000, rng)
+    ours_acc = []
+    for seed in range(3):
+        tree = C45Tree(4, seed=seed)
+        tree.add_batch(X, y)
+        ours_acc.append(np.mean(predict_mode(tree, X_test) == clean_test))
+    sk = DecisionTreeClassifier(criterion="entropy", random_state=0).fit(X, y)
+    sk_acc = np.mean(sk.predict(X_test) == clean_test)
+    assert np.mean(ours_acc) > sk_acc - 0.03
+    assert np.mean(ours_acc) > 0.8
+
+
+def test_copy_is_independent():
+    X, _, y = noisy_task(200, np.random.default_rng(7))
+    tree = C45Tree(4, seed=0)
+    tree.add_batch(X[:100], y[:100])
+    before = [tree.predict(x) for x in X]
+    clone = tree.copy()
+    clone.add_batch(X[100:], 2.0 - y[100:])
+    clone.add(X[0], 9.0)
+    for x, (values, probs) in zip(X, before, strict=True):
+        v, p = tree.predict(x)
+        np.testing.assert_array_equal(v, values)
+        np.testing.assert_array_equal(p, probs)
+    assert clone.n_examples == 201 and tree.n_examples == 100
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    st.lists(
+        st.tuples(st.integers(0, 3), st.integers(0, 3), st.integers(-2, 2)),
+        min_size=1,
+        max_size=40,
+    ),
+    st.integers(0, 2**16),
+)
+def test_predictions_are_distributions_over_seen_outputs(rows, seed):
+    data = np.array(rows, dtype=float)
+    tree = C45Tree(2, feat_pct=0.3, seed=seed)
+    for row in data:
+        tree.add(row[:2], row[2])
+    for row in data:
+        values, probs = tree.predict(row[:2])
+        assert row[2] in values.tolist()
+        assert (probs > 0).all() and np.isclose(probs.sum(), 1.0)
+        assert np.all(np.diff(values) > 0)
+    assert tree.tree.leaf_n.sum() == len(data)
+
+
+def test_empty_tree_and_bad_inputs():
+    tree = C45Tree(3, seed=0)
+    values, probs = tree.predict(np.zeros(3))
+    assert values.size == 0 and probs.size == 0 and tree.leaf_count(np.zeros(3)) == 0
+    assert not tree.add_batch(np.zeros((0, 3)), np.zeros(0))
+    with pytest.raises(ValueError):
+        tree.add(np.zeros(2), 1.0)
+    with pytest.raises(ValueError):
+        tree.add(np.array([0.0, np.nan, 1.0]), 1.0)
+    with pytest.raises(ValueError):
+        tree.add(np.zeros(3), np.inf)
+    tree.add(np.zeros(3), 1.0)
+    with pytest.raises(ValueError):
+        tree.predict(np.zeros(4))
+    with pytest.raises(ValueError):
+        tree.predict(np.array([0.0, np.nan, 1.0]))
+    with pytest.raises(ValueError):
+        C45Tree(3, tie_margin=-1.0)
+    assert tree.predict(np.ones(3))[0].tolist() == [1.0]
+
+
+def test_speed_at_1000_examples():
+    X, _, y = noisy_task(1100, np.random.default_rng(8))
+    tree = C45Tree(4, seed=0)
+    tree.add_batch(X[:1000], y[:1000])
+    tree.predict(X[0])
+    start = time.perf_counter()
+    for x in X[:1000]:
+        tree.predict(x)
+    predict_us = (time.perf_counter() - start) * 1e3
+    start = time.perf_counter()
+    for x, target in zip(X[1000:], y[1000:], strict=True):
+        tree.add(x, target)
+    add_us = (time.perf_counter() - start) * 1e4
+    print(f"C45Tree at 1000 examples: predict {predict_us:.1f} us, add {add_us:.1f} us")
+    assert predict_us < 200 and add_us < 20000
+
+
+def reference_root_split(X, y, equal_splits=True):
+    """The root split by a plain scan (scan order wins ties): (ratio, input, value, is_eq)."""
+    from rl_agent.models.c45 import entropy, gain_ratio
+
+    _, cls = np.unique(y, return_inverse=True)
+    n, n_classes = len(y), cls.max() + 1
+    total = np.bincount(cls, minlength=n_classes)
+    info_all = entropy(total, n)
+    best = (-1.0, -1, 0.0, 0)
+    for dim in range(X.shape[1]):
+        values = np.unique(X[:, dim])
+        for i, v in enumerate(values[:-1]):
+            below = np.bincount(cls[X[:, dim] <= v], minlength=n_classes)
+            ratio = gain_ratio(below, int(below.sum()), total, n, info_all)
+            if ratio > best[0]:
+                best = (ratio, dim, v, 0)
+            if equal_splits and i > 0:
+                group = np.bincount(cls[X[:, dim] == v], minlength=n_classes)
+                ratio = gain_ratio(group, int(group.sum()), total, n, info_all)
+                if ratio > best[0]:
+                    best = (ratio, dim, v, 1)
+    return best
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_root_split_matches_a_plain_scan_on_mixed_inputs(seed):
+    # Inputs of every kind the split search numbers differently: continuous values, integers
+    # in a wide range, small integers with negatives, one-hot columns.
+    rng = np.random.default_rng(seed)
+    n = 150
+    X = np.column_stack([
+        rng.normal(size=n),
+        rng.integers(-10**6, 10**6, n).astype(float),
+        rng.integers(-3, 4, n).astype(float),
+        rng.integers(0, 2, n).astype(float),
+    ])
+    y = (X[:, 0] + 0.5 * X[:, 2] > 0).astype(float) + (rng.random(n) < 0.2)
+    tree = C45Tree(4, tie_margin=0.0, partial_rebuild=False)
+    tree.add_batch(X, y)
+    ratio, dim, value, is_eq = reference_root_split(X, y)
+    assert ratio >= 1e-4
+    assert (tree.tree.feature[0], tree.tree.threshold[0], tree.tree.equal[0]) == (
+        dim, value, is_eq,
+    )

@@ -1,0 +1,182 @@
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from rl_agent.models.factored import FactoredModel
+from rl_common import EnvDescription, Experience
+from rl_env.envs.taxi import Taxi
+
+
+def taxi_sweep():
+    env = Taxi(stochastic=False, seed=0)
+    out = []
+    for ns in range(5):
+        for ew in range(5):
+            for passenger in range(5):
+                for destination in range(4):
+                    if passenger == destination:
+                        continue
+                    for action in range(6):
+                        env.ns, env.ew, env.passenger, env.destination = (
+                            ns, ew, passenger, destination)
+                        state = env.sensation()
+                        reward = env.apply(action)
+                        out.append(Experience(state, action, reward, env.sensation(),
+                                              env.terminal()))
+    return env.description, out
+
+
+@pytest.fixture(scope="module")
+def sweep():
+    return taxi_sweep()
+
+
+def test_single_tree_learns_deterministic_taxi_exactly(sweep):
+    desc, experiences = sweep
+    model = FactoredModel(desc, learner="c45", n_trees=1, seed=0)
+    model.update(experiences)
+    for e in experiences:
+        p = model.query(e.state, e.action)
+        assert p.known and p.reward == e.reward and p.terminal == float(e.terminal)
+        if not e.terminal:
+            assert p.probs.tolist() == [1.0] and p.next_states[0].tolist() == e.next_state.tolist()
+
+
+def test_forest_predicts_deterministic_taxi(sweep):
+    desc, experiences = sweep
+    model = FactoredModel(desc, learner="c45", n_trees=5, seed=1)
+    model.update(experiences)
+    right = [
+        np.array_equal(model.query(e.state, e.action).most_likely(), e.next_state)
+        for e in experiences if not e.terminal
+    ]
+    assert np.mean(right) > 0.99
+    confidences = [model.query(e.state, e.action).confidence for e in experiences[:200]]
+    assert min(confidences) >= 0.0 and max(confidences) <= 1.0 and np.mean(confidences) > 0.8
+
+
+DESC = EnvDescription(2, [0.0, 0.0], [10.0, 10.0], 0.0, 1.0, True, False, "line")
+
+
+def line_experiences(n=60):
+    # action 1 moves feature 0 by +1 (capped at 10), action 0 by -1; feature 1 constant
+    rng = np.random.default_rng(0)
+    out = []
+    for _ in range(n):
+        s = np.array([float(rng.integers(0, 11)), float(rng.integers(0, 11))])
+        a = int(rng.integers(2))
+        nxt = s.copy()
+        nxt[0] = min(10.0, max(0.0, s[0] + (1 if a else -1)))
+        out.append(Experience(s, a, -1.0, nxt, False))
+    return out
+
+
+def test_unknown_before_data():
+    p = FactoredModel(DESC, seed=0).query(np.array([3.0, 4.0]), 1)
+    assert not p.known and p.reward == -0.001 and p.next_states.tolist() == [[3.0, 4.0]]
+    assert p.confidence == 0.0 and p.terminal == 0.0
+
+
+@pytest.mark.parametrize("relative", [True, False])
+def test_relative_and_absolute_transitions(relative):
+    model = FactoredModel(DESC, n_trees=1, relative=relative, seed=0)
+    model.update(line_experiences(400))
+    p = model.query(np.array([4.0, 7.0]), 1)
+    assert p.next_states[np.argmax(p.probs)].tolist() == [5.0, 7.0]
+    assert p.reward == -1.0
+    if relative:  # the change generalises to states never seen with this value
+        x = model.inputs(np.array([4.0, 7.0]), 1)
+        assert model.feature_forests[0].predict(x)[0].tolist() == [1.0]
+
+
+def test_history_inputs():
+    model = FactoredModel(DESC, history=2, seed=0)
+    x = model.inputs(np.array([1.0, 2.0]), 1, [0, 1])
+    assert x.tolist() == [1, 2, 1, 0, 0, 1, 0, 1]
+    assert model.inputs(np.array([1.0, 2.0]), 0, [1]).tolist() == [1, 2, 0, 0, 0, 1, 1, 0]
+    assert model.inputs(np.array([1.0, 2.0]), 0).tolist()[2:6] == [0, 0, 0, 0]
+    with pytest.raises(ValueError, match="k is 2"):
+        model.inputs(np.array([1.0, 2.0]), 0, [0, 0, 0])
+
+
+def test_delayed_effect_is_learnt_through_history():
+    # the action taken two steps ago moves the feature; the current action does nothing
+    model = FactoredModel(EnvDescription(2, [0.0], [20.0], 0.0, 1.0, True, False), history=2,
+                          n_trees=1, seed=0)
+    rng = np.random.default_rng(1)
+    exps, hists = [], []
+    for _ in range(300):
+        s = float(rng.integers(2, 18))
+        hist = [int(rng.integers(2)), int(rng.integers(2))]
+        a = int(rng.integers(2))
+        exps.append(Experience([s], a, 0.0, [s + (1 if hist[0] else -1)], False))
+        hists.append(hist)
+    model.update(exps, hists)
+    assert model.query(np.array([9.0]), 0, [1, 0]).most_likely().tolist() == [10.0]
+    assert model.query(np.array([9.0]), 1, [0, 1]).most_likely().tolist() == [8.0]
+
+
+def test_terminal_transitions_train_only_reward_and_termination():
+    model = FactoredModel(DESC, n_trees=1, seed=0)
+    model.update([Experience([1.0, 1.0], 0, 5.0, [9.0, 9.0], True)])
+    assert model.feature_forests[0].n_examples == 0 and model.reward_forest.n_examples == 1
+    p = model.query(np.array([1.0, 1.0]), 0)
+    assert p.known and p.terminal == 1.0 and p.reward == 5.0
+    assert p.next_states.tolist() == [[1.0, 1.0]]
+
+
+def test_non_episodic_never_terminates():
+    desc = EnvDescription(2, [0.0, 0.0], [10.0, 10.0], 0.0, 1.0, False, False, "loop")
+    model = FactoredModel(desc, n_trees=1, seed=0)
+    model.update(line_experiences(50))
+    assert model.terminal_forest is None and model.query(np.array([2.0, 2.0]), 0).terminal == 0.0
+
+
+def test_copy_is_independent():
+    model = FactoredModel(DESC, n_trees=3, seed=0)
+    model.update(line_experiences(100))
+    s = np.array([4.0, 4.0])
+    before = model.query(s, 1)
+    clone = model.copy()
+    clone.update([Experience(s, 1, 50.0, [0.0, 0.0], True)] * 30)
+    after = model.query(s, 1)
+    assert after.reward == before.reward and after.terminal == before.terminal
+    assert clone.query(s, 1).reward != before.reward
+
+
+@pytest.mark.parametrize(
+    "state,action,match",
+    [([1.0], 0, "2 finite numbers"), ([1.0, np.nan], 0, "finite"), ([1.0, 2.0], 2, "action 2")],
+)
+def test_bad_queries(state, action, match):
+    model = FactoredModel(DESC, seed=0)
+    with pytest.raises(ValueError, match=match):
+        model.query(np.array(state), action)
+
+
+@pytest.fixture(scope="module")
+def trained_m5():
+    desc = EnvDescription(3, [-5.0, -5.0], [5.0, 5.0], 0.0, 2.0, True, True, "cont")
+    rng = np.random.default_rng(3)
+    exps = []
+    for _ in range(150):
+        s = rng.uniform(-5, 5, 2)
+        a = int(rng.integers(3))
+        nxt = np.clip(s + rng.normal(0, 0.3, 2) + (a - 1) * 0.5, -5, 5)
+        exps.append(Experience(s, a, float(-abs(nxt[0])), nxt, bool(abs(nxt[0]) > 4.8)))
+    model = FactoredModel(desc, learner="m5", n_trees=5, seed=3)
+    model.update(exps)
+    return model
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    st.lists(st.floats(-1e6, 1e6, allow_nan=False), min_size=2, max_size=2),
+    st.integers(0, 2),
+)
+def test_predictions_are_valid_distributions(trained_m5, state, action):
+    p = trained_m5.query(np.array(state), action)
+    assert p.next_states.shape[1] == 2 and np.isfinite(p.next_states).all()
+    assert (p.probs > 0).all() and np.isclose(p.probs.sum(), 1.0)
+    assert np.isfinite(p.reward) and 0.0 <= p.terminal <= 1.0 and 0.0 <= p.confidence <= 1.0

@@ -1,0 +1,89 @@
+"""The compiled query over packed forests equals the forests' own Python predictions."""
+
+import numpy as np
+import pytest
+
+from rl_agent.models.factored import FactoredModel
+from rl_agent.models.packed import pack, query_packed
+from rl_common import EnvDescription, Experience
+
+
+def reference(model, x):
+    """Combine the forests' Python predictions the way the packed query must."""
+    n = model.n_features
+    reward_v, reward_p = model.reward_forest.predict(x)
+    conf = model.reward_forest.confidence(x)
+    terminal = 0.0
+    if model.terminal_forest is None:
+        conf += 1.0
+    else:
+        tv, tp = model.terminal_forest.predict(x)
+        terminal = float(np.clip(tv, 0, 1) @ tp)
+        conf += model.terminal_forest.confidence(x)
+    if model.feature_forests[0].n_examples == 0:
+        return x[None, :n], np.ones(1), float(reward_v @ reward_p), terminal, conf / (n + 2)
+    states, probs = np.zeros((1, 0)), np.ones(1)
+    for i, forest in enumerate(model.feature_forests):
+        values, p = forest.predict(x)
+        conf += forest.confidence(x)
+        if model.relative:
+            values = values + x[i]
+        joint = probs[:, None] * p[None, :]
+        keep = joint >= model.min_prob
+        if not keep.any():
+            keep = joint == joint.max()
+        rows, cols = np.nonzero(keep)
+        states = np.column_stack([states[rows], values[cols]])
+        probs = joint[rows, cols]
+    return states, probs / probs.sum(), float(reward_v @ reward_p), terminal, conf / (n + 2)
+
+
+def noisy_grid(episodic, n=300, seed=0):
+    desc = EnvDescription(3, [0.0, 0.0], [9.0, 9.0], 0.0, 2.0, episodic, True, "grid")
+    rng = np.random.default_rng(seed)
+    out = []
+    for _ in range(n):
+        s = rng.integers(0, 10, 2).astype(float)
+        a = int(rng.integers(3))
+        nxt = np.clip(s + [a - 1 + (rng.random() < 0.2), rng.integers(-1, 2)], 0, 9)
+        out.append(Experience(s, a, float(-1 - (nxt[0] > 7)), nxt, bool(episodic and nxt[0] == 9)))
+    return desc, out
+
+
+@pytest.mark.parametrize(
+    "learner,n_trees,combination,episodic",
+    [
+        ("c45", 5, "average", True),
+        ("c45", 5, "best", True),
+        ("c45", 5, "weighted", False),
+        ("c45", 3, "separate", True),
+        ("c45", 1, "average", True),
+        ("m5", 5, "average", True),
+        ("m5", 1, "average", False),
+        ("stump", 3, "average", True),
+    ],
+)
+def test_packed_query_equals_reference(learner, n_trees, combination, episodic):
+    desc, exps = noisy_grid(episodic)
+    model = FactoredModel(desc, learner=learner, n_trees=n_trees, combination=combination,
+                          seed=1)
+    model.update(exps)
+    packed = pack(model)
+    rng = np.random.default_rng(2)
+    for _ in range(100):
+        x = model.inputs(rng.integers(0, 10, 2).astype(float), int(rng.integers(3)))
+        got = query_packed(packed, x)
+        want = reference(model, x)
+        assert got[0].shape == want[0].shape
+        assert np.allclose(got[0], want[0]) and np.allclose(got[1], want[1])
+        assert np.allclose(got[2:], want[2:])
+
+
+def test_query_uses_the_latest_pack():
+    desc, exps = noisy_grid(True)
+    model = FactoredModel(desc, n_trees=1, seed=0)
+    model.update(exps[:10])
+    s = exps[0].state
+    model.query(s, 0)
+    model.update([Experience(s, 0, 7.0, s, True)] * 20)
+    assert model.query(s, 0).terminal > 0.5
