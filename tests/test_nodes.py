@@ -36,6 +36,18 @@ def test_agent_and_env_run_episodes_and_stop():
     assert all(r <= 20 - 3 for r in agent_rewards)
 
 
+def test_texplore_agent_node_learns_over_ros():
+    # FrozenLake: short episodes (a hole, the goal or the 100-step limit end them)
+    with NodeProcess([ENV, *ros_args(gym_id="FrozenLake-v1", seed=1)]) as env:
+        env.wait_for("serving 'Gymnasium FrozenLake-v1'")
+        agent_args = ros_args(agent="texplore", seed=1, episodes=3, rollouts=100)
+        with NodeProcess([AGENT, *agent_args]) as agent:
+            assert agent.wait(120) == 0, agent.output
+    rewards = episode_rewards(agent.output, r"Episode \d+ reward: (-?[\d.]+)")
+    assert len(rewards) == 3 and all(r in (0.0, 1.0) for r in rewards)
+    env.wait_for("episode 2 ended")
+
+
 def test_late_agent_still_gets_description_and_state():
     with NodeProcess([ENV, *ros_args(env="taxi", seed=3)]) as env:
         env.wait_for("serving")

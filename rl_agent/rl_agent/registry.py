@@ -1,38 +1,80 @@
 """Agents by name, built from an environment description and typed options.
 
-An agent's options are the keyword-only arguments of its class (``seed`` included)::
+An agent's options are the keyword-only arguments of its class (``seed`` included; a
+trailing underscore is dropped, so ``lambda_`` is option ``lambda``). A name may preset
+some of them, as the release's named agents do (``texplore`` is the model-based agent with
+five C4.5 trees averaged and UCT); the user's options override the preset::
 
-    agent = make_agent("random", description, seed=2)
+    agent = make_agent("texplore", description, seed=2, nmodels=3)
 """
 
 from __future__ import annotations
 
+from collections.abc import Mapping
+from dataclasses import dataclass, field, replace
 from typing import Any
 
+from rl_agent.agents.dyna import Dyna
+from rl_agent.agents.model_based import ModelBasedAgent
+from rl_agent.agents.qlearner import QLearner
 from rl_agent.agents.random_agent import RandomAgent
+from rl_agent.agents.sarsa import Sarsa
+from rl_agent.agents.saved_policy import SavedPolicy
 from rl_common import Agent, EnvDescription
 from rl_common.options import OptionSpec, lookup, option_specs, validate
 
-AGENTS: dict[str, type[Agent]] = {
-    "random": RandomAgent,
+
+@dataclass(frozen=True)
+class AgentSpec:
+    """A named agent: its class, a one-line summary, and the options its name presets."""
+
+    cls: type[Agent]
+    summary: str
+    preset: Mapping[str, Any] = field(default_factory=dict)
+
+
+AGENTS: dict[str, AgentSpec] = {
+    "random": AgentSpec(RandomAgent, "uniformly random actions (a baseline)"),
+    "qlearner": AgentSpec(QLearner, "tabular Q-learning, epsilon-greedy"),
+    "sarsa": AgentSpec(Sarsa, "tabular Sarsa(lambda) with replacing traces"),
+    "dyna": AgentSpec(Dyna, "Q-learning plus k replayed updates from a tabular model"),
+    "savedpolicy": AgentSpec(SavedPolicy, "acts greedily from a saved Q table (filename)"),
+    "modelbased": AgentSpec(ModelBasedAgent, "one C4.5 tree, greedy, UCT"),
+    "texplore": AgentSpec(
+        ModelBasedAgent,
+        "TEXPLORE: 5 C4.5 trees averaged, relative transitions, UCT",
+        {"model": "c45tree", "nmodels": 5, "combo": "average", "planner": "uct"},
+    ),
+    "rmax": AgentSpec(
+        ModelBasedAgent,
+        "R-MAX: tabular counts, unknown -> optimistic, value iteration",
+        {"model": "tabular", "explore": "unknown", "planner": "vi", "reltrans": False},
+    ),
 }
 
 
 def agent_options(name: str) -> dict[str, OptionSpec]:
-    """Return the options that ``make_agent(name, ...)`` accepts, by option name.
+    """Return the options that ``make_agent(name, ...)`` accepts, defaults as the name sets.
 
     Raises:
         ValueError: if ``name`` is not registered.
     """
-    return option_specs(lookup(AGENTS, name, "agent"))
+    spec = lookup(AGENTS, name, "agent")
+    options = option_specs(spec.cls)
+    for key, value in spec.preset.items():
+        options[key] = replace(options[key], default=value)
+    return options
 
 
 def make_agent(name: str, description: EnvDescription, **options: Any) -> Agent:
     """Build the agent registered as ``name`` for the environment ``description``.
 
     Raises:
-        ValueError: if the name or an option is unknown (the message lists the valid ones).
+        ValueError: if the name or an option is unknown (the message lists the valid ones),
+            or the options do not go together.
         TypeError: if an option has the wrong type.
     """
-    cls = lookup(AGENTS, name, "agent")
-    return cls(description, **validate(agent_options(name), options, f"agent {name!r}"))
+    spec = lookup(AGENTS, name, "agent")
+    specs = agent_options(name)
+    chosen = validate(specs, {**spec.preset, **options}, f"agent {name!r}")
+    return spec.cls(description, **chosen)

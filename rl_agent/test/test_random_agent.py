@@ -23,7 +23,7 @@ def test_actions_uniform_and_reproducible():
 
 def test_registry_errors():
     assert "random" in AGENTS and "seed" in agent_options("random")
-    with pytest.raises(ValueError, match="unknown agent 'q'; valid names: random"):
+    with pytest.raises(ValueError, match="unknown agent 'q'; valid names: dyna, modelbased"):
         make_agent("q", DESC)
     with pytest.raises(ValueError, match="unknown option"):
         make_agent("random", DESC, gamma=0.9)

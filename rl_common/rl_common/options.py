@@ -22,13 +22,15 @@ class OptionSpec:
     """One option: its name, scalar type (bool, int, float or str) and default.
 
     ``optional`` is True when None is an accepted value (the hint is ``X | None`` or the
-    seed's ``SeedLike``); ``default`` may then be None.
+    seed's ``SeedLike``); ``default`` may then be None. ``arg`` is the constructor's
+    argument name; ``name`` drops a trailing underscore (``lambda_`` is option ``lambda``).
     """
 
     name: str
     type: type
     default: Any
     optional: bool = False
+    arg: str = ""
 
 
 def _scalar_type(hint: Any) -> tuple[type, bool]:
@@ -55,7 +57,8 @@ def option_specs(cls: Callable[..., Any], exclude: Collection[str] = ()) -> dict
         if param.kind is not param.KEYWORD_ONLY or param.name in exclude:
             continue
         kind, optional = _scalar_type(hints[param.name])
-        specs[param.name] = OptionSpec(param.name, kind, param.default, optional)
+        name = param.name.rstrip("_")
+        specs[name] = OptionSpec(name, kind, param.default, optional, param.name)
     return specs
 
 
@@ -98,7 +101,7 @@ def coerce(option: OptionSpec, value: Any, owner: str) -> Any:
 
 
 def validate(specs: Mapping[str, OptionSpec], options: Mapping[str, Any], owner: str) -> dict:
-    """Return ``options`` checked against ``specs``.
+    """Return ``options`` checked against ``specs``, keyed by constructor argument name.
 
     Raises:
         ValueError: if an option is unknown (the message lists the valid ones).
@@ -110,4 +113,6 @@ def validate(specs: Mapping[str, OptionSpec], options: Mapping[str, Any], owner:
             f"unknown option(s) {', '.join(unknown)} for {owner}; "
             f"valid options: {', '.join(sorted(specs)) or 'none'}"
         )
-    return {key: coerce(specs[key], value, owner) for key, value in options.items()}
+    return {
+        specs[key].arg or key: coerce(specs[key], value, owner) for key, value in options.items()
+    }

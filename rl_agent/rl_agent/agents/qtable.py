@@ -1,0 +1,309 @@
+"""Tabular action values shared by the Q-learning, Sarsa, Dyna and saved-policy agents.
+
+A :class:`QTable` maps each exact state (the tuple of its float features) to a row of
+``num_actions`` action values, created at the initial value on first sight.
+
+Q-table files are ``.npz`` archives read with ``allow_pickle=False``. Layout:
+
+``header``
+    0-d unicode array holding a JSON object: ``format`` (``"texplore-qtable"``),
+    ``version`` (1), ``agent`` (the saving agent's name), ``num_actions``,
+    ``num_features`` and ``options`` (the agent's scalar options).
+``states``
+    float64 array of shape ``(num_states, num_features)``, one distinct state per row.
+``q``
+    float64 array of shape ``(num_states, num_actions)``, the action values of each row
+    of ``states``.
+
+An agent may add arrays of its own (named ``extra_<name>``, for example Dyna's model).
+"""
+
+from __future__ import annotations
+
+import json
+import zipfile
+from abc import abstractmethod
+from collections.abc import Iterator, Mapping, Sequence
+from pathlib import Path
+from typing import Any, ClassVar
+
+import numpy as np
+
+from rl_common import Agent, EnvDescription, Experience
+from rl_common.experience import as_state
+from rl_common.seeding import SeedLike, make_rng
+
+FORMAT = "texplore-qtable"
+VERSION = 1
+_EXTRA = "extra_"
+
+StateKey = tuple[float, ...]
+
+
+def state_key(state: object) -> StateKey:
+    """Return the exact, hashable key of a state vector.
+
+    Raises:
+        ValueError: if ``state`` is not a flat sequence of finite numbers.
+    """
+    return tuple(as_state(state).tolist())
+
+
+def argmax_random(values: np.ndarray, rng: np.random.Generator) -> int:
+    """Return the index of a maximum of ``values``, ties broken uniformly at random.
+
+    The generator is drawn from only when there is a tie.
+    """
+    ties = np.flatnonzero(values == values.max())
+    if ties.size == 1:
+        return int(ties[0])
+    return int(ties[rng.integers(ties.size)])
+
+
+class QTable:
+    """Action values by exact state, each new state starting at ``initial_value``."""
+
+    def __init__(self, num_actions: int, initial_value: float = 0.0) -> None:
+        self.num_actions = int(num_actions)
+        self.initial_value = float(initial_value)
+        self._rows: dict[StateKey, np.ndarray] = {}
+
+    def __len__(self) -> int:
+        return len(self._rows)
+
+    def __iter__(self) -> Iterator[StateKey]:
+        return iter(self._rows)
+
+    def row(self, key: StateKey) -> np.ndarray:
+        """Return the (mutable) action values of ``key``, adding the state if new."""
+        values = self._rows.get(key)
+        if values is None:
+            values = np.full(self.num_actions, self.initial_value)
+            self._rows[key] = values
+        return values
+
+    def peek(self, key: StateKey) -> np.ndarray | None:
+        """Return the action values of ``key`` without adding it, or None if unseen."""
+        return self._rows.get(key)
+
+    def to_arrays(self, num_features: int) -> tuple[np.ndarray, np.ndarray]:
+        """Return ``(states, q)`` arrays in insertion order (see the module docstring)."""
+        states = np.array(list(self._rows), dtype=np.float64).reshape(-1, num_features)
+        q = np.array(list(self._rows.values()), dtype=np.float64).reshape(-1, self.num_actions)
+        return states, q
+
+    @classmethod
+    def from_arrays(cls, states: np.ndarray, q: np.ndarray, initial_value: float) -> QTable:
+        """Return a table holding row ``q[i]`` for state ``states[i]``."""
+        table = cls(q.shape[1], initial_value)
+        for state, values in zip(states, q, strict=True):
+            table._rows[tuple(state.tolist())] = values.copy()
+        return table
+
+
+def save_qtable(
+    path: str | Path,
+    table: QTable,
+    *,
+    agent: str,
+    num_features: int,
+    options: Mapping[str, Any],
+    extra: Mapping[str, np.ndarray] | None = None,
+) -> None:
+    """Write ``table`` to ``path`` in the layout of the module docstring (no pickle)."""
+    header = {
+        "format": FORMAT,
+        "version": VERSION,
+        "agent": agent,
+        "num_actions": table.num_actions,
+        "num_features": int(num_features),
+        "options": dict(options),
+    }
+    states, q = table.to_arrays(num_features)
+    arrays = {_EXTRA + name: np.asarray(value) for name, value in (extra or {}).items()}
+    # an open file keeps numpy from appending ".npz" to the name
+    with open(path, "wb") as handle:
+        np.savez(handle, header=np.array(json.dumps(header)), states=states, q=q, **arrays)
+
+
+def load_qtable(
+    path: str | Path, *, num_actions: int | None = None, num_features: int | None = None
+) -> tuple[QTable, dict[str, Any], dict[str, np.ndarray]]:
+    """Read a Q-table file; return ``(table, header, extra arrays by name)``.
+
+    Args:
+        path: the file written by :func:`save_qtable`.
+        num_actions: if given, the number of actions the file must have.
+        num_features: if given, the number of state features the file must have.
+
+    Raises:
+        FileNotFoundError: if there is no file at ``path``.
+        ValueError: if the file is not a valid Q-table file, or does not match
+            ``num_actions`` or ``num_features``.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"no Q-table file at {str(path)!r}")
+    try:
+        with np.load(path, allow_pickle=False) as archive:
+            arrays = {name: archive[name] for name in archive.files}
+    except (ValueError, OSError, EOFError, zipfile.BadZipFile, AttributeError) as exc:
+        raise ValueError(f"{str(path)!r} is not a Q-table .npz file: {exc}") from None
+    return _parse(str(path), arrays, num_actions, num_features)
+
+
+def _parse(
+    where: str,
+    arrays: dict[str, np.ndarray],
+    num_actions: int | None,
+    num_features: int | None,
+) -> tuple[QTable, dict[str, Any], dict[str, np.ndarray]]:
+    def bad(reason: str) -> ValueError:
+        return ValueError(f"malformed Q-table file {where!r}: {reason}")
+
+    missing = {"header", "states", "q"} - set(arrays)
+    if missing:
+        raise bad(f"missing array(s) {', '.join(sorted(missing))}")
+    raw = arrays["header"]
+    if raw.shape != () or raw.dtype.kind != "U":
+        raise bad("the header is not a string")
+    try:
+        header = json.loads(str(raw))
+    except json.JSONDecodeError as exc:
+        raise bad(f"the header is not JSON: {exc}") from None
+    if not isinstance(header, dict) or header.get("format") != FORMAT:
+        raise bad(f"the header does not declare format {FORMAT!r}")
+    if header.get("version") != VERSION:
+        raise bad(f"unsupported version {header.get('version')!r}")
+    n_act, n_feat = header.get("num_actions"), header.get("num_features")
+    if not (isinstance(n_act, int) and n_act >= 1 and isinstance(n_feat, int) and n_feat >= 0):
+        raise bad("num_actions must be an int >= 1 and num_features an int >= 0")
+    if not isinstance(header.get("options", {}), dict):
+        raise bad("options must be a JSON object")
+    states, q = arrays["states"], arrays["q"]
+    if states.dtype.kind != "f" or q.dtype.kind != "f":
+        raise bad("states and q must be float arrays")
+    if states.ndim != 2 or states.shape[1] != n_feat:
+        raise bad(f"states must have shape (n, {n_feat}), got {states.shape}")
+    if q.shape != (states.shape[0], n_act):
+        raise bad(f"q must have shape ({states.shape[0]}, {n_act}), got {q.shape}")
+    if not (np.all(np.isfinite(states)) and np.all(np.isfinite(q))):
+        raise bad("states and q must be finite")
+    if len({tuple(s) for s in states.tolist()}) != states.shape[0]:
+        raise bad("a state appears twice")
+    if num_actions is not None and n_act != num_actions:
+        raise ValueError(f"{where!r} has {n_act} actions, the environment has {num_actions}")
+    if num_features is not None and n_feat != num_features:
+        raise ValueError(
+            f"{where!r} has {n_feat} state features, the environment has {num_features}"
+        )
+    initial = header.get("options", {}).get("initialvalue", 0.0)
+    if not isinstance(initial, (int, float)) or isinstance(initial, bool):
+        raise bad("options.initialvalue must be a number")
+    table = QTable.from_arrays(states.astype(np.float64), q.astype(np.float64), initial)
+    extra = {k[len(_EXTRA) :]: v for k, v in arrays.items() if k.startswith(_EXTRA)}
+    return table, header, extra
+
+
+class TabularQAgent(Agent):
+    """Base of the tabular agents: a Q table, epsilon-greedy choice, npz save and load.
+
+    Subclasses set :attr:`name` and implement :meth:`update`, the one-step update that
+    :meth:`seed_with` applies to each experience.
+    """
+
+    #: the agent's registry name, written into saved files.
+    name: ClassVar[str] = ""
+
+    def __init__(
+        self,
+        description: EnvDescription,
+        *,
+        alpha: float,
+        gamma: float,
+        epsilon: float,
+        initialvalue: float,
+        seed: SeedLike,
+    ) -> None:
+        if not 0.0 <= alpha <= 1.0:
+            raise ValueError(f"alpha must be in [0, 1], got {alpha}")
+        if not 0.0 <= gamma <= 1.0:
+            raise ValueError(f"gamma must be in [0, 1], got {gamma}")
+        if not 0.0 <= epsilon <= 1.0:
+            raise ValueError(f"epsilon must be in [0, 1], got {epsilon}")
+        self.description = description
+        self.num_actions = description.num_actions
+        self.alpha = float(alpha)
+        self.gamma = float(gamma)
+        self.epsilon = float(epsilon)
+        self.initialvalue = float(initialvalue)
+        self.seed = seed
+        self.rng = make_rng(seed)
+        self.q = QTable(self.num_actions, self.initialvalue)
+
+    def options(self) -> dict[str, Any]:
+        """Return the agent's options as JSON-ready scalars (a Generator seed as None)."""
+        seed = self.seed if isinstance(self.seed, int) else None
+        return {
+            "alpha": self.alpha,
+            "gamma": self.gamma,
+            "epsilon": self.epsilon,
+            "initialvalue": self.initialvalue,
+            "seed": seed,
+        }
+
+    def values(self, state: object) -> tuple[StateKey, np.ndarray]:
+        """Return the key of ``state`` and its (mutable) action values."""
+        key = state_key(state)
+        return key, self.q.row(key)
+
+    def choose(self, values: np.ndarray) -> int:
+        """Return an epsilon-greedy action for ``values``, ties broken at random."""
+        if self.rng.random() < self.epsilon:
+            return int(self.rng.integers(self.num_actions))
+        return argmax_random(values, self.rng)
+
+    @abstractmethod
+    def update(self, experience: Experience) -> None:
+        """Learn from one experience (its terminal flag selects the terminal target)."""
+
+    def seed_with(self, experiences: Sequence[Experience]) -> None:
+        """Learn from each experience in order; terminal ones use the target ``r``."""
+        for experience in experiences:
+            self.update(experience)
+
+    def _extra(self) -> dict[str, np.ndarray]:
+        """Return arrays saved beside the Q table (none by default)."""
+        return {}
+
+    def _load_extra(self, extra: dict[str, np.ndarray], where: str) -> None:
+        """Restore what :meth:`_extra` saved (nothing by default)."""
+
+    def save(self, path: str | Path) -> None:
+        """Write the Q table (and any extra learned state) to ``path`` as npz."""
+        save_qtable(
+            path,
+            self.q,
+            agent=self.name,
+            num_features=self.description.num_states,
+            options=self.options(),
+            extra=self._extra(),
+        )
+
+    def load(self, path: str | Path) -> None:
+        """Replace the Q table with the one saved at ``path``; the episode restarts.
+
+        Raises:
+            FileNotFoundError: if there is no file at ``path``.
+            ValueError: if the file is malformed or its sizes differ from the environment's.
+        """
+        table, _, extra = load_qtable(
+            path, num_actions=self.num_actions, num_features=self.description.num_states
+        )
+        self._load_extra(extra, str(path))
+        table.initial_value = self.initialvalue
+        self.q = table
+        self._restart()
+
+    def _restart(self) -> None:
+        """Forget the current episode (called after :meth:`load`)."""

@@ -1,0 +1,1 @@
+"""Planners: value iteration, policy iteration, prioritized sweeping, UCT and its variants."""

@@ -1,0 +1,75 @@
+"""Value iteration on the states seen and predicted so far."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from rl_agent.planners.base import Discretizer
+from rl_agent.planners.tabular import CONVERGENCE, TabularPlanner, Transitions, value_sweeps
+from rl_common.seeding import SeedLike
+
+
+class ValueIteration(TabularPlanner):
+    """In-place (Gauss-Seidel) value iteration, re-run after every model change.
+
+    Sweeps run until no Q value changes by more than 1e-4, for at most ``max_loops`` sweeps
+    and ``max_time`` seconds per planning call, so that values that never settle (gamma 1
+    on a rewarding cycle, say) cannot keep it running (the original had no time cap).
+
+    Args:
+        num_actions: number of discrete actions.
+        gamma: discount factor in [0, 1].
+        max_loops: sweeps per planning call at most (>= 1).
+        max_time: seconds per planning call at most (model queries included).
+        discretizer: bins for continuous states (None: states as they are).
+        min_state: lower feature bounds (default: the discretizer's, else none).
+        max_state: upper feature bounds (as ``min_state``).
+        seed: seed of the planner's random stream.
+
+    Raises:
+        ValueError: for invalid arguments (see :class:`TabularPlanner`), or ``max_loops`` < 1.
+    """
+
+    def __init__(
+        self,
+        num_actions: int,
+        *,
+        gamma: float = 0.99,
+        max_loops: int = 500000,
+        max_time: float = 10.0,
+        discretizer: Discretizer | None = None,
+        min_state: np.ndarray | None = None,
+        max_state: np.ndarray | None = None,
+        seed: SeedLike = None,
+    ) -> None:
+        super().__init__(
+            num_actions,
+            gamma=gamma,
+            max_time=max_time,
+            discretizer=discretizer,
+            min_state=min_state,
+            max_state=max_state,
+            seed=seed,
+        )
+        if max_loops < 1:
+            raise ValueError(f"max_loops must be >= 1, got {max_loops}")
+        self.max_loops = int(max_loops)
+
+    def _solve(self, transitions: Transitions, deadline: float) -> tuple[int, bool]:
+        t = transitions
+
+        def sweep(n: int) -> tuple[int, bool]:
+            err, done = value_sweeps(
+                self._q,
+                t.active,
+                t.ptr,
+                t.next_ids,
+                t.probs,
+                t.rewards,
+                self.gamma,
+                n,
+                CONVERGENCE,
+            )
+            return int(done), bool(err < CONVERGENCE)
+
+        return self._iterate(sweep, self.max_loops, deadline)

@@ -1,0 +1,160 @@
+import numpy as np
+import pytest
+
+from rl_agent import AGENTS, agent_options, make_agent
+from rl_agent.agents.model_based import ModelBasedAgent
+from rl_common import EnvDescription, Environment
+from rl_env import ENVIRONMENTS, make
+
+CONTINUOUS = {"mcar", "cartpole", "car2to7", "car7to2", "carrandom", "car2to5"}
+
+
+class Corridor(Environment):
+    """Cells 0..6, start at 0; action 1 moves right, 0 left; reaching 6 ends with +10."""
+
+    def __init__(self, *, seed=None):
+        super().__init__(EnvDescription(2, [0.0], [6.0], 10.0, 11.0, True, False), seed=seed)
+        self.pos = 0
+
+    def sensation(self):
+        return np.array([float(self.pos)])
+
+    def _apply(self, action):
+        self.pos = max(0, self.pos - 1) if action == 0 else self.pos + 1
+        return 10.0 if self.pos == 6 else -1.0
+
+    def terminal(self):
+        return self.pos == 6
+
+    def reset(self):
+        self.pos = 0
+
+
+def run_episodes(agent, env, episodes, cap=60):
+    lengths = []
+    for _ in range(episodes):
+        env.reset()
+        action = agent.first_action(env.sensation())
+        steps = 0
+        while steps < cap:
+            steps += 1
+            reward = env.apply(action)
+            if env.terminal():
+                agent.last_action(reward)
+                break
+            action = agent.next_action(reward, env.sensation())
+        lengths.append(steps)
+    return lengths
+
+
+@pytest.mark.parametrize("name", ["texplore", "modelbased", "rmax"])
+def test_model_based_presets_learn_a_corridor(name):
+    env = Corridor()
+    agent = make_agent(name, env.description, seed=3, rollouts=300, gamma=0.9)
+    lengths = run_episodes(agent, env, 12)
+    assert lengths[-3:] == [6, 6, 6], lengths
+    agent.close()
+
+
+def test_rmax_explores_then_exploits():
+    env = Corridor()
+    agent = make_agent("rmax", env.description, seed=1, m=1, gamma=0.9)
+    lengths = run_episodes(agent, env, 8)
+    assert lengths[0] > 6  # it tries the unknown left moves first
+    assert lengths[-2:] == [6, 6]
+
+
+def test_same_seed_same_actions():
+    def actions(seed):
+        env = make("fuelworld", seed=0)
+        agent = make_agent("texplore", env.description, seed=seed, rollouts=40)
+        out = [agent.first_action(env.sensation())]
+        for _ in range(25):
+            reward = env.apply(out[-1])
+            if env.terminal():
+                agent.last_action(reward)
+                env.reset()
+                out.append(agent.first_action(env.sensation()))
+            else:
+                out.append(agent.next_action(reward, env.sensation()))
+        return out
+
+    assert actions(5) == actions(5)
+
+
+def test_history_is_zeroed_at_episode_start():
+    env = make("tworooms", delay=2, seed=0)
+    agent = make_agent("texplore", env.description, seed=0, history=2, rollouts=20)
+    action = agent.first_action(env.sensation())
+    for _ in range(5):
+        action = agent.next_action(env.apply(action), env.sensation())
+    assert len(agent._history) == 2
+    agent.first_action(env.sensation())
+    assert len(agent._history) == 1 and agent._prev_history == ()
+
+
+@pytest.mark.parametrize(
+    "options,match",
+    [
+        ({"model": "forest"}, "unknown model 'forest'; valid:"),
+        ({"planner": "astar"}, "unknown planner 'astar'; valid:"),
+        ({"explore": "curious"}, "unknown explore 'curious'"),
+        ({"model": "tabular", "history": 1}, "does not take a history"),
+        ({"planner": "vi", "history": 2}, "needs the uct planner"),
+        ({"explore": "variancenovelty", "history": 1}, "does not take a history yet"),
+        ({"actrate": 0.0}, "actrate"),
+        ({"gamma": 1.5}, "gamma"),
+        ({"nmodels": 0}, "nmodels"),
+        ({"combo": "median"}, "median"),
+    ],
+)
+def test_invalid_options_are_clear_errors(options, match):
+    with pytest.raises(ValueError, match=match):
+        make_agent("modelbased", Corridor().description, **options)
+
+
+def test_presets_and_overrides():
+    assert agent_options("texplore")["nmodels"].default == 5
+    agent = make_agent("texplore", Corridor().description, nmodels=2, rollouts=5)
+    assert isinstance(agent, ModelBasedAgent)
+    assert agent.model.feature_forests[0].n_trees == 2
+    assert "lambda" in agent_options("sarsa") and "lambda" in agent_options("texplore")
+
+
+@pytest.fixture(scope="module")
+def saved_qtable(tmp_path_factory):
+    path = tmp_path_factory.mktemp("policy") / "taxi_q.npz"
+    env = make("taxi", seed=0)
+    agent = make_agent("qlearner", env.description, seed=0)
+    run_episodes(agent, env, 3, cap=50)
+    agent.save(path)
+    return str(path)
+
+
+@pytest.mark.parametrize("env_name", sorted(ENVIRONMENTS))
+@pytest.mark.parametrize("agent_name", sorted(AGENTS))
+def test_every_agent_runs_on_every_domain(agent_name, env_name, saved_qtable):
+    env = make(env_name, seed=1)
+    options = {}
+    if AGENTS[agent_name].cls is ModelBasedAgent:
+        options["rollouts"] = 10
+        if env_name in CONTINUOUS:
+            options["nstates"] = 5
+    if agent_name == "savedpolicy":
+        if env_name != "taxi":
+            pytest.skip("the saved Q table is Taxi's")
+        options["filename"] = saved_qtable
+    if agent_name == "dyna":
+        options["k"] = 20
+    agent = make_agent(agent_name, env.description, seed=2, **options)
+    action = agent.first_action(env.sensation())
+    for _ in range(8):
+        assert 0 <= action < env.num_actions
+        reward = env.apply(action)
+        if env.terminal():
+            agent.last_action(reward)
+            env.reset()
+            action = agent.first_action(env.sensation())
+        else:
+            action = agent.next_action(reward, env.sensation())
+    agent.close()

@@ -1,0 +1,185 @@
+import json
+
+import numpy as np
+import pytest
+
+from rl_agent.agents.qlearner import QLearner
+from rl_agent.agents.qtable import QTable, argmax_random, load_qtable, save_qtable
+from rl_common import EnvDescription, Experience
+from rl_env.envs.taxi import Taxi
+
+CHAIN = EnvDescription(2, [0.0], [4.0], 1.0, 1.0, True, False, "chain")
+
+
+def chain_episode(agent, cap=100):
+    """Run one episode of a 5-state chain (0 left, 1 right, +1 on reaching 4); return steps."""
+    pos = 0
+    action = agent.first_action(np.array([0.0]))
+    for step in range(1, cap + 1):
+        pos = max(0, pos - 1) if action == 0 else pos + 1
+        if pos == 4:
+            agent.last_action(1.0)
+            return step
+        action = agent.next_action(0.0, np.array([float(pos)]))
+    return cap
+
+
+def greedy_chain(agent):
+    return [int(np.argmax(agent.q.row((float(s),)))) for s in range(4)]
+
+
+def taxi_rewards(agent, episodes=300, cap=200, seed=5):
+    env = Taxi(stochastic=False, seed=seed)
+    totals = []
+    for _ in range(episodes):
+        env.reset()
+        total, action = 0.0, agent.first_action(env.sensation())
+        for _ in range(cap):
+            reward = env.apply(action)
+            total += reward
+            if env.terminal():
+                agent.last_action(reward)
+                break
+            action = agent.next_action(reward, env.sensation())
+        totals.append(total)
+    return np.array(totals)
+
+
+def test_defaults_match_the_original():
+    agent = QLearner(CHAIN)
+    assert (agent.alpha, agent.gamma, agent.epsilon, agent.initialvalue) == (0.3, 0.99, 0.1, 0.0)
+
+
+def test_hand_computed_updates():
+    agent = QLearner(CHAIN, alpha=0.5, gamma=0.9, epsilon=0.0, initialvalue=1.0, seed=0)
+    agent.q.row((1.0,))[:] = [2.0, 4.0]
+    a = agent.first_action(np.array([0.0]))
+    agent.next_action(3.0, np.array([1.0]))
+    # Q(0, a) = 1 + 0.5 * (3 + 0.9 * 4 - 1)
+    assert agent.q.row((0.0,))[a] == pytest.approx(3.8)
+    assert agent.q.row((0.0,))[1 - a] == 1.0
+    # greedy in state 1 is action 1; terminal: Q += alpha * (r - Q)
+    agent.last_action(-2.0)
+    assert agent.q.row((1.0,)).tolist() == pytest.approx([2.0, 1.0])
+
+
+def test_seed_with_uses_terminal_target():
+    agent = QLearner(CHAIN, alpha=0.5, gamma=0.9, seed=0)
+    agent.q.row((4.0,))[:] = [10.0, 10.0]
+    agent.seed_with(
+        [
+            Experience(np.array([3.0]), 1, 1.0, np.array([4.0]), True),
+            Experience(np.array([2.0]), 1, 0.0, np.array([4.0]), False),
+        ]
+    )
+    assert agent.q.row((3.0,))[1] == pytest.approx(0.5)  # no bootstrap from the goal
+    assert agent.q.row((2.0,))[1] == pytest.approx(4.5)
+
+
+def test_learns_chain():
+    agent = QLearner(CHAIN, seed=1)
+    for _ in range(200):
+        chain_episode(agent)
+    assert greedy_chain(agent) == [1, 1, 1, 1]
+
+
+def test_improves_on_deterministic_taxi():
+    totals = taxi_rewards(QLearner(Taxi(stochastic=False).description, seed=2))
+    first, last = totals[:20].mean(), totals[-20:].mean()
+    assert last > -50 and last > first + 100
+
+
+def test_same_seed_same_actions():
+    def actions(seed):
+        agent = QLearner(CHAIN, epsilon=0.3, seed=seed)
+        return [chain_episode(agent) for _ in range(30)]
+
+    assert actions(7) == actions(7)
+    assert actions(7) != actions(8)
+
+
+def test_random_tie_break():
+    rng = np.random.default_rng(0)
+    picks = {argmax_random(np.array([1.0, 3.0, 3.0, 0.0, 3.0]), rng) for _ in range(100)}
+    assert picks == {1, 2, 4}
+    assert argmax_random(np.array([0.0, 2.0]), rng) == 1
+
+
+def test_save_load_round_trip(tmp_path):
+    agent = QLearner(CHAIN, seed=3)
+    for _ in range(50):
+        chain_episode(agent)
+    path = tmp_path / "q.policy"
+    agent.save(path)
+    assert path.exists()  # no ".npz" appended
+    other = QLearner(CHAIN, initialvalue=5.0, seed=9)
+    other.load(path)
+    assert list(other.q) == list(agent.q)
+    for key in agent.q:
+        assert other.q.row(key).tolist() == agent.q.row(key).tolist()
+    assert greedy_chain(other) == greedy_chain(agent)
+    assert other.q.initial_value == 5.0
+    _, header, _ = load_qtable(path)
+    assert header["agent"] == "qlearner" and header["num_actions"] == 2
+    assert header["options"] == {
+        "alpha": 0.3,
+        "gamma": 0.99,
+        "epsilon": 0.1,
+        "initialvalue": 0.0,
+        "seed": 3,
+    }
+    with np.load(path, allow_pickle=False) as archive:
+        assert sorted(archive.files) == ["header", "q", "states"]
+
+
+def test_load_errors(tmp_path):
+    agent = QLearner(CHAIN, seed=0)
+    with pytest.raises(FileNotFoundError, match="no Q-table file"):
+        agent.load(tmp_path / "missing.npz")
+    junk = tmp_path / "junk.npz"
+    junk.write_bytes(b"not a policy at all")
+    with pytest.raises(ValueError, match="not a Q-table"):
+        agent.load(junk)
+    table = QTable(3)
+    table.row((1.0,))
+    wrong = tmp_path / "wrong.npz"
+    save_qtable(wrong, table, agent="qlearner", num_features=1, options={})
+    with pytest.raises(ValueError, match="has 3 actions, the environment has 2"):
+        agent.load(wrong)
+    np.savez(tmp_path / "nohead.npz", states=np.zeros((1, 1)), q=np.zeros((1, 2)))
+    with pytest.raises(ValueError, match="missing array"):
+        agent.load(tmp_path / "nohead.npz")
+    np.savez(
+        tmp_path / "shape.npz",
+        header=np.array(_header(2, 1)),
+        states=np.zeros((2, 1)),
+        q=np.zeros((1, 2)),
+    )
+    with pytest.raises(ValueError, match="q must have shape"):
+        agent.load(tmp_path / "shape.npz")
+    np.savez(
+        tmp_path / "obj.npz",
+        header=np.array([{"a": 1}], dtype=object),
+        states=np.zeros((0, 1)),
+        q=np.zeros((0, 2)),
+    )
+    with pytest.raises(ValueError, match="not a Q-table"):
+        agent.load(tmp_path / "obj.npz")
+
+
+def _header(num_actions, num_features):
+    return json.dumps(
+        {
+            "format": "texplore-qtable",
+            "version": 1,
+            "agent": "x",
+            "num_actions": num_actions,
+            "num_features": num_features,
+            "options": {},
+        }
+    )
+
+
+def test_next_action_before_first_is_an_error():
+    with pytest.raises(RuntimeError, match="first_action"):
+        QLearner(CHAIN).next_action(0.0, np.array([0.0]))

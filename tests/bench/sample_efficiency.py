@@ -1,0 +1,137 @@
+"""Benchmark: how fast an agent learns a domain, over several seeds (sequential agent).
+
+Runs ``--agent`` on ``--env`` for ``--seeds`` seeds and ``--episodes`` episodes each (an
+episode ends at a terminal state or at the domain's step cap: 1000 steps, 100 for the car
+tasks), with the environment's seed experiences given first. Prints, per episode, the mean
+reward over seeds and its 95% interval (Student t), then per seed the episode at which the
+5-episode moving average first reaches 90% of its final level (the mean of the last 5
+episodes; "90%" measured on the distance from the first episode's reward). For the car
+tasks it also prints the reward of a near-optimal controller (exhaustive 3-step lookahead
+on the true simulator). ``--csv FILE`` writes one row per (seed, episode).
+Prints figures only; asserts nothing.
+
+    python tests/bench/sample_efficiency.py --agent texplore --env car2to5 --model m5tree \\
+        --history 2 --planner-bins --rollouts 200 --seeds 5 --episodes 20
+"""
+
+from __future__ import annotations
+
+import argparse
+import copy
+import csv
+import itertools
+import time
+
+import numpy as np
+from scipy import stats
+
+from rl_agent import make_agent
+from rl_env import make
+from rl_env.registry import spec
+
+
+def run_seed(args: argparse.Namespace, seed: int) -> list[tuple[float, int]]:
+    """Return (reward sum, steps) for every episode of one seed."""
+    env = make(args.env, seed=seed)
+    options = {"rollouts": args.rollouts} if args.rollouts else {}
+    if args.model:
+        options["model"] = args.model
+    if args.history:
+        options["history"] = args.history
+    if args.planner_bins:
+        options["bins"] = ",".join(str(b) for b in env.planner_bins)
+    elif args.nstates:
+        options["nstates"] = args.nstates
+    agent = make_agent(args.agent, env.description, seed=seed + 1, **options)
+    agent.seed_with(env.seed_experiences())
+    cap = spec(args.env).max_steps
+    out = []
+    for _ in range(args.episodes):
+        env.reset()
+        total, steps = 0.0, 0
+        action = agent.first_action(env.sensation())
+        while True:
+            reward = env.apply(action)
+            total += reward
+            steps += 1
+            if env.terminal():
+                agent.last_action(reward)
+                break
+            if steps >= cap:
+                break
+            action = agent.next_action(reward, env.sensation())
+        out.append((total, steps))
+    agent.close()
+    return out
+
+
+def lookahead_reward(name: str, seed: int, depth: int = 3) -> float:
+    """Reward of one episode of exhaustive ``depth``-step lookahead on the true simulator."""
+    env = make(name, seed=seed)
+    env.reset()
+    total = 0.0
+    for _ in range(spec(name).max_steps):
+        best, best_action = -np.inf, 0
+        for plan in itertools.product(range(env.num_actions), repeat=depth):
+            sim = copy.deepcopy(env)
+            value = sum(sim.apply(a) for a in plan)
+            if value > best:
+                best, best_action = value, plan[0]
+        total += env.apply(best_action)
+    return total
+
+
+def learned_by(rewards: np.ndarray) -> int:
+    """First episode (1-based) whose 5-episode moving average reaches 90% of the final level."""
+    final = rewards[-5:].mean()
+    target = rewards[0] + 0.9 * (final - rewards[0])
+    ma = np.convolve(rewards, np.ones(5) / 5, mode="valid")
+    hits = np.flatnonzero(ma >= target) if final >= rewards[0] else np.flatnonzero(ma <= target)
+    return int(hits[0]) + 5 if hits.size else len(rewards)
+
+
+def main() -> None:
+    """Parse the command line, run every seed, print the tables."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--agent", default="texplore")
+    parser.add_argument("--env", default="car2to5")
+    parser.add_argument("--model", default="", help="override the agent's model")
+    parser.add_argument("--history", type=int, default=0)
+    parser.add_argument("--nstates", type=int, default=0)
+    parser.add_argument("--planner-bins", action="store_true",
+                        help="use the domain's per-feature planner bins (car tasks)")
+    parser.add_argument("--rollouts", type=int, default=200,
+                        help="UCT rollouts per action (0: 1/actrate seconds of wall clock)")
+    parser.add_argument("--seeds", type=int, default=5)
+    parser.add_argument("--episodes", type=int, default=20)
+    parser.add_argument("--csv", default="")
+    args = parser.parse_args()
+    start = time.perf_counter()
+    results = {seed: run_seed(args, seed) for seed in range(args.seeds)}
+    rewards = np.array([[r for r, _ in results[s]] for s in range(args.seeds)])
+    print(f"{args.agent} on {args.env}: {args.seeds} seeds x {args.episodes} episodes "
+          f"in {time.perf_counter() - start:.0f} s")
+    t = stats.t.ppf(0.975, max(1, args.seeds - 1))
+    print(f"{'episode':>7} {'mean':>9} {'95% +-':>8}")
+    for e in range(args.episodes):
+        col = rewards[:, e]
+        half = t * col.std(ddof=1) / np.sqrt(len(col)) if len(col) > 1 else 0.0
+        print(f"{e + 1:7d} {col.mean():9.1f} {half:8.1f}")
+    print("learned by episode (5-episode MA at 90% of final), per seed:",
+          [learned_by(r) for r in rewards])
+    print("final level (mean of last 5 episodes), per seed:",
+          [round(float(r[-5:].mean()), 1) for r in rewards])
+    if args.env.startswith("car"):
+        ref = [lookahead_reward(args.env, seed) for seed in range(args.seeds)]
+        print("near-optimal 3-step lookahead reward, per seed:", [round(r, 1) for r in ref])
+    if args.csv:
+        with open(args.csv, "w", newline="") as f:
+            writer = csv.writer(f)
+            writer.writerow(["seed", "episode", "reward", "steps"])
+            for seed, episodes in results.items():
+                for e, (reward, steps) in enumerate(episodes):
+                    writer.writerow([seed, e + 1, reward, steps])
+
+
+if __name__ == "__main__":
+    main()
