@@ -7,27 +7,13 @@ from hypothesis import strategies as st
 from sklearn.tree import DecisionTreeClassifier
 
 from rl_agent.models.c45 import C45Tree
-from rl_env.envs.taxi import Taxi
 
 
-def taxi_sweep():
-    """Every non-terminal Taxi state x action: inputs (state + one-hot action), next states."""
-    env = Taxi(stochastic=False, seed=0)
-    inputs, nexts = [], []
-    for ns in range(5):
-        for ew in range(5):
-            for passenger in range(5):
-                for destination in range(4):
-                    if passenger == destination:
-                        continue
-                    for action in range(6):
-                        env.ns, env.ew = ns, ew
-                        env.passenger, env.destination = passenger, destination
-                        state = env.sensation()
-                        env.apply(action)
-                        inputs.append(np.concatenate([state, np.eye(6)[action]]))
-                        nexts.append(env.sensation())
-    return np.array(inputs), np.array(nexts)
+def taxi_arrays(sweep):
+    """``sweep``'s transitions as inputs (state + one-hot action) and next states."""
+    experiences = sweep[1]
+    inputs = [np.concatenate([e.state, np.eye(6)[e.action]]) for e in experiences]
+    return np.array(inputs), np.array([e.next_state for e in experiences])
 
 
 def noisy_task(n, rng, noise=0.2):
@@ -52,8 +38,8 @@ def arrays(tree):
             t.values, t.counts]
 
 
-def test_learns_deterministic_taxi_exactly():
-    X, nexts = taxi_sweep()
+def test_learns_deterministic_taxi_exactly(sweep):
+    X, nexts = taxi_arrays(sweep)
     order = np.random.default_rng(0).permutation(len(X))
     for feature in range(4):
         y = nexts[:, feature] - X[:, feature]
@@ -68,8 +54,8 @@ def test_learns_deterministic_taxi_exactly():
         assert tree.tree.leaf_n.sum() == len(X)
 
 
-def test_build_on_error_skips_rebuilds_of_known_examples():
-    X, nexts = taxi_sweep()
+def test_build_on_error_skips_rebuilds_of_known_examples(sweep):
+    X, nexts = taxi_arrays(sweep)
     y = nexts[:, 0] - X[:, 0]
     tree = C45Tree(10, seed=0)
     for x, target in zip(X, y, strict=True):

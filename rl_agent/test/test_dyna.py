@@ -1,29 +1,12 @@
 import numpy as np
 import pytest
 
+from conftest import CHAIN, chain_episode, greedy_chain
 from rl_agent.agents.dyna import Dyna
 from rl_agent.agents.qlearner import QLearner
-from rl_common import EnvDescription, Experience
+from rl_common import Experience
 
-CHAIN = EnvDescription(2, [0.0], [4.0], 1.0, 1.0, True, False, "chain")
 A, B = (0.0,), (1.0,)
-
-
-def chain_episode(agent, cap=100):
-    """Run one episode of a 5-state chain (0 left, 1 right, +1 on reaching 4); return steps."""
-    pos = 0
-    action = agent.first_action(np.array([0.0]))
-    for step in range(1, cap + 1):
-        pos = max(0, pos - 1) if action == 0 else pos + 1
-        if pos == 4:
-            agent.last_action(1.0)
-            return step
-        action = agent.next_action(0.0, np.array([float(pos)]))
-    return cap
-
-
-def greedy_chain(agent):
-    return [int(np.argmax(agent.q.row((float(s),)))) for s in range(4)]
 
 
 def episodes_to_learn(agent, limit=300):

@@ -5,31 +5,6 @@ from hypothesis import strategies as st
 
 from rl_agent.models.factored import FactoredModel
 from rl_common import EnvDescription, Experience
-from rl_env.envs.taxi import Taxi
-
-
-def taxi_sweep():
-    env = Taxi(stochastic=False, seed=0)
-    out = []
-    for ns in range(5):
-        for ew in range(5):
-            for passenger in range(5):
-                for destination in range(4):
-                    if passenger == destination:
-                        continue
-                    for action in range(6):
-                        env.ns, env.ew, env.passenger, env.destination = (
-                            ns, ew, passenger, destination)
-                        state = env.sensation()
-                        reward = env.apply(action)
-                        out.append(Experience(state, action, reward, env.sensation(),
-                                              env.terminal()))
-    return env.description, out
-
-
-@pytest.fixture(scope="module")
-def sweep():
-    return taxi_sweep()
 
 
 def test_single_tree_learns_deterministic_taxi_exactly(sweep):

@@ -3,46 +3,11 @@ import json
 import numpy as np
 import pytest
 
+from conftest import CHAIN, chain_episode, greedy_chain, taxi_rewards
 from rl_agent.agents.qlearner import QLearner
 from rl_agent.agents.qtable import QTable, argmax_random, load_qtable, save_qtable
-from rl_common import EnvDescription, Experience
+from rl_common import Experience
 from rl_env.envs.taxi import Taxi
-
-CHAIN = EnvDescription(2, [0.0], [4.0], 1.0, 1.0, True, False, "chain")
-
-
-def chain_episode(agent, cap=100):
-    """Run one episode of a 5-state chain (0 left, 1 right, +1 on reaching 4); return steps."""
-    pos = 0
-    action = agent.first_action(np.array([0.0]))
-    for step in range(1, cap + 1):
-        pos = max(0, pos - 1) if action == 0 else pos + 1
-        if pos == 4:
-            agent.last_action(1.0)
-            return step
-        action = agent.next_action(0.0, np.array([float(pos)]))
-    return cap
-
-
-def greedy_chain(agent):
-    return [int(np.argmax(agent.q.row((float(s),)))) for s in range(4)]
-
-
-def taxi_rewards(agent, episodes=300, cap=200, seed=5):
-    env = Taxi(stochastic=False, seed=seed)
-    totals = []
-    for _ in range(episodes):
-        env.reset()
-        total, action = 0.0, agent.first_action(env.sensation())
-        for _ in range(cap):
-            reward = env.apply(action)
-            total += reward
-            if env.terminal():
-                agent.last_action(reward)
-                break
-            action = agent.next_action(reward, env.sensation())
-        totals.append(total)
-    return np.array(totals)
 
 
 def test_defaults_match_the_original():

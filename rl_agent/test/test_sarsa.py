@@ -1,26 +1,13 @@
 import numpy as np
 import pytest
 
+from conftest import CHAIN, chain_episode, greedy_chain, taxi_rewards
 from rl_agent.agents.qtable import load_qtable
 from rl_agent.agents.sarsa import Sarsa
-from rl_common import EnvDescription, Experience
+from rl_common import Experience
 from rl_env.envs.taxi import Taxi
 
-CHAIN = EnvDescription(2, [0.0], [4.0], 1.0, 1.0, True, False, "chain")
 A, B, C = (0.0,), (1.0,), (2.0,)
-
-
-def chain_episode(agent, cap=100):
-    """Run one episode of a 5-state chain (0 left, 1 right, +1 on reaching 4); return steps."""
-    pos = 0
-    action = agent.first_action(np.array([0.0]))
-    for step in range(1, cap + 1):
-        pos = max(0, pos - 1) if action == 0 else pos + 1
-        if pos == 4:
-            agent.last_action(1.0)
-            return step
-        action = agent.next_action(0.0, np.array([float(pos)]))
-    return cap
 
 
 def preset(agent):
@@ -94,24 +81,11 @@ def test_learns_chain():
     agent = Sarsa(CHAIN, seed=1)
     for _ in range(200):
         chain_episode(agent)
-    assert [int(np.argmax(agent.q.row((float(s),)))) for s in range(4)] == [1, 1, 1, 1]
+    assert greedy_chain(agent) == [1, 1, 1, 1]
 
 
 def test_improves_on_deterministic_taxi():
-    env = Taxi(stochastic=False, seed=5)
-    agent = Sarsa(env.description, seed=2)
-    totals = []
-    for _ in range(400):
-        env.reset()
-        total, action = 0.0, agent.first_action(env.sensation())
-        for _ in range(200):
-            reward = env.apply(action)
-            total += reward
-            if env.terminal():
-                agent.last_action(reward)
-                break
-            action = agent.next_action(reward, env.sensation())
-        totals.append(total)
+    totals = taxi_rewards(Sarsa(Taxi(stochastic=False, seed=5).description, seed=2), episodes=400)
     first, last = np.mean(totals[:20]), np.mean(totals[-20:])
     assert last > -50 and last > first + 100
 

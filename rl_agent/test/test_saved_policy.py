@@ -1,6 +1,7 @@
 import numpy as np
 import pytest
 
+from conftest import CHAIN, chain_episode
 from rl_agent.agents.dyna import Dyna
 from rl_agent.agents.qlearner import QLearner
 from rl_agent.agents.qtable import QTable, save_qtable
@@ -8,21 +9,6 @@ from rl_agent.agents.sarsa import Sarsa
 from rl_agent.agents.saved_policy import SavedPolicy
 from rl_common import EnvDescription
 from rl_common.options import option_specs
-
-CHAIN = EnvDescription(2, [0.0], [4.0], 1.0, 1.0, True, False, "chain")
-
-
-def chain_episode(agent, cap=100):
-    """Run one episode of a 5-state chain (0 left, 1 right, +1 on reaching 4); return steps."""
-    pos = 0
-    action = agent.first_action(np.array([0.0]))
-    for step in range(1, cap + 1):
-        pos = max(0, pos - 1) if action == 0 else pos + 1
-        if pos == 4:
-            agent.last_action(1.0)
-            return step
-        action = agent.next_action(0.0, np.array([float(pos)]))
-    return cap
 
 
 @pytest.mark.parametrize("cls", [QLearner, Sarsa, Dyna])

@@ -1,10 +1,9 @@
 import time
-from collections import deque
 
 import numpy as np
 import pytest
-from test_factored import taxi_sweep
 
+from conftest import taxi_optimal_steps
 from rl_agent.models.factored import FactoredModel
 from rl_agent.models.model import Model, Prediction
 from rl_agent.planners.base import Discretizer
@@ -180,28 +179,9 @@ def test_continuous_state_tracked_inside_bins():
     assert set(uct.nodes[:, 0].tolist()) == centres
 
 
-def optimal_steps(state):
-    """Fewest steps to deliver the passenger in deterministic Taxi (breadth-first search)."""
-    env = Taxi(stochastic=False, seed=0)
-    start = tuple(int(v) for v in state)
-    seen, frontier = {start}, deque([(start, 0)])
-    while frontier:
-        s, n = frontier.popleft()
-        for action in range(6):
-            env.ns, env.ew, env.passenger, env.destination = s
-            env.apply(action)
-            if env.terminal():
-                return n + 1
-            nxt = tuple(int(v) for v in env.sensation())
-            if nxt not in seen:
-                seen.add(nxt)
-                frontier.append((nxt, n + 1))
-    raise AssertionError("unreachable")
-
-
 @pytest.fixture(scope="module")
-def taxi_model():
-    desc, experiences = taxi_sweep()
+def taxi_model(sweep):
+    desc, experiences = sweep
     model = FactoredModel(desc, learner="c45", n_trees=1, seed=0)
     model.update(experiences)
     return model
@@ -219,7 +199,7 @@ def test_taxi_delivers_in_optimal_steps(taxi_model):
         while not env.terminal() and steps < 50:
             env.apply(uct.best_action(env.sensation()))
             steps += 1
-        assert steps == optimal_steps(start)
+        assert steps == taxi_optimal_steps(start)
 
 
 class Wrapped(Model):
@@ -239,8 +219,8 @@ class Wrapped(Model):
 
 
 @pytest.mark.parametrize("k", [0, 1])
-def test_compiled_and_python_model_paths_agree(k):
-    desc, experiences = taxi_sweep()
+def test_compiled_and_python_model_paths_agree(k, sweep):
+    desc, experiences = sweep
     model = FactoredModel(desc, learner="c45", n_trees=3, history=k, seed=0)
     model.update(experiences[::2])
     root, history = np.array([2.0, 2.0, 1.0, 2.0]), [3] * k

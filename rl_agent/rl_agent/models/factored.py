@@ -208,10 +208,15 @@ class FactoredModel(Model):
         x = self.inputs(state, action, history)
         if self.reward_forest.n_examples == 0:
             return unknown_prediction(x[: self.n_features])
+        states, probs, reward, terminal, confidence = query_packed(self.packed, x)
+        return Prediction(states, probs, float(reward), float(terminal), float(confidence), True)
+
+    @property
+    def packed(self) -> PackedModel:
+        """The forests packed for compiled queries, repacked after each update."""
         if self._packed is None:
             self._packed = pack(self)
-        states, probs, reward, terminal, confidence = query_packed(self._packed, x)
-        return Prediction(states, probs, float(reward), float(terminal), float(confidence), True)
+        return self._packed
 
     def copy(self) -> FactoredModel:
         """Return an independent model: training the copy leaves this one unchanged."""

@@ -30,7 +30,7 @@ import numpy as np
 
 from rl_agent.models.factored import FactoredModel
 from rl_agent.models.model import Model
-from rl_agent.models.packed import PackedModel, pack, query_packed
+from rl_agent.models.packed import PackedModel, query_packed
 from rl_agent.planners.base import Discretizer, Planner
 from rl_common.seeding import SeedLike, make_rng
 
@@ -330,7 +330,6 @@ class UCT(Planner):
         self.rng = make_rng(seed)
         self._rng_state = self.rng.integers(1, 2**63, size=1, dtype=np.uint64)
         self.model: Model | None = None
-        self._packed: PackedModel | None = None
         #: Rollouts run by the last call of :meth:`best_action`.
         self.last_rollouts = 0
         self._n_features = -1
@@ -351,7 +350,6 @@ class UCT(Planner):
         np.minimum(self._acts[:rows], MIN_VISITS, out=self._acts[:rows])
 
     def _drop_predictions(self) -> None:
-        self._packed = None
         if self._n_features >= 0:
             self._pred_off[: self._ctx[_ROWS]] = -1
             self._ctx[_POOL] = 0
@@ -526,9 +524,7 @@ class UCT(Planner):
     def _run(self, root_x: np.ndarray, root_h: np.ndarray, target: int) -> None:
         model = self.model
         use_packed = isinstance(model, FactoredModel) and model.reward_forest.n_examples > 0
-        if use_packed and self._packed is None:
-            self._packed = pack(model)
-        packed = self._packed if use_packed else _EMPTY_PACK
+        packed = model.packed if use_packed else _EMPTY_PACK
         hi_bound = self._bounds[1]
         lo_bound = self._bounds[0]
         while True:
