@@ -25,7 +25,7 @@ import time
 import numpy as np
 from scipy import stats
 
-from rl_agent import make_agent
+from rl_agent import agent_options, make_agent
 from rl_env import make
 from rl_env.registry import spec
 
@@ -33,9 +33,12 @@ from rl_env.registry import spec
 def run_seed(args: argparse.Namespace, seed: int) -> list[tuple[float, int]]:
     """Return (reward sum, steps) for every episode of one seed."""
     env = make(args.env, seed=seed)
-    options = {"rollouts": args.rollouts} if args.rollouts else {}
+    accepted = agent_options(args.agent)
+    options = {"rollouts": args.rollouts} if args.rollouts and "rollouts" in accepted else {}
     if args.model:
         options["model"] = args.model
+    if args.gamma is not None:
+        options["gamma"] = args.gamma
     if args.history:
         options["history"] = args.history
     if args.planner_bins:
@@ -96,6 +99,7 @@ def main() -> None:
     parser.add_argument("--agent", default="texplore")
     parser.add_argument("--env", default="car2to5")
     parser.add_argument("--model", default="", help="override the agent's model")
+    parser.add_argument("--gamma", type=float, default=None, help="override the discount")
     parser.add_argument("--history", type=int, default=0)
     parser.add_argument("--nstates", type=int, default=0)
     parser.add_argument("--planner-bins", action="store_true",
