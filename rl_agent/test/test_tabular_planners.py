@@ -229,9 +229,10 @@ def test_continuous_states_plan_on_bins(planner_cls, tol):
     )
     assert planner.best_action(np.array([0.3])) == 1
     assert planner.best_action(np.array([2.9])) == 1
-    # Bins 0-3 only: the move off the left edge self-loops, the goal ends the episode.
+    # Grid points 0-3 only: the move off the left edge self-loops, the goal ends the episode.
     assert planner.num_states == 4
-    assert planner.q_values(np.array([0.99]))[1] == pytest.approx(0.9**3, abs=tol)
+    # 0.99 snaps to the grid point 1: three moves right reach the goal at 4
+    assert planner.q_values(np.array([0.99]))[1] == pytest.approx(0.9**2, abs=tol)
 
 
 def test_far_states_self_loop(planner_cls):

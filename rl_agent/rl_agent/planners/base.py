@@ -41,20 +41,23 @@ class Planner(ABC):
 
 
 class Discretizer:
-    """Maps continuous states to bins of equal width per feature, anchored at the minimum.
+    """Maps continuous states to a grid of equal steps per feature, anchored at the minimum.
 
-    Bin ``i`` of a feature covers ``[min + i w, min + (i + 1) w)`` with ``w = (max - min) /
-    bins``; the maximum belongs to the last bin. (The original anchored bins at 0, so
-    features whose minimum is not a multiple of the width got a shifted, partial first bin.)
+    A feature with ``bins`` steps of width ``w = (max - min) / bins`` has the grid points
+    ``min, min + w, ..., max``; a state is represented by the nearest grid point of each
+    feature (:meth:`snap`). Values already on the grid, such as the car's integer target
+    velocities or its pedal levels, are kept exactly. (The original rounded to multiples of
+    the width anchored at 0, so features whose minimum is not a multiple of the width were
+    shifted; a bin centre would shift every on-grid value by half a step.)
 
     Args:
         min_state: minimum of each feature.
         max_state: maximum of each feature.
-        bins: bins per feature (one int for all, or one per feature); 0 leaves a feature
+        bins: steps per feature (one int for all, or one per feature); 0 leaves a feature
             as it is (already discrete).
 
     Raises:
-        ValueError: for negative bin counts or a length mismatch.
+        ValueError: for negative step counts or a length mismatch.
     """
 
     def __init__(
@@ -72,20 +75,18 @@ class Discretizer:
         self.width = np.where(self.bins > 0, span / np.maximum(self.bins, 1), 0.0)
 
     def index(self, state: np.ndarray) -> np.ndarray:
-        """Return the bin of each binned feature (the value itself for unbinned ones)."""
+        """Return each gridded feature's nearest grid index, 0..bins (others unchanged)."""
         state = np.asarray(state, dtype=np.float64)
         out = state.copy()
-        binned = (self.bins > 0) & (self.width > 0)
-        idx = np.floor((state[binned] - self.min_state[binned]) / self.width[binned])
-        out[binned] = np.clip(idx, 0, self.bins[binned] - 1)
+        on = (self.bins > 0) & (self.width > 0)
+        idx = np.floor((state[on] - self.min_state[on]) / self.width[on] + 0.5)
+        out[on] = np.clip(idx, 0, self.bins[on])
         return out
 
-    def center(self, state: np.ndarray) -> np.ndarray:
-        """Return the representative state of ``state``'s bin (its centre)."""
+    def snap(self, state: np.ndarray) -> np.ndarray:
+        """Return the grid point that represents ``state``."""
         state = np.asarray(state, dtype=np.float64)
         out = state.copy()
-        binned = (self.bins > 0) & (self.width > 0)
-        out[binned] = self.min_state[binned] + (self.index(state)[binned] + 0.5) * self.width[
-            binned
-        ]
+        on = (self.bins > 0) & (self.width > 0)
+        out[on] = self.min_state[on] + self.index(state)[on] * self.width[on]
         return out

@@ -257,7 +257,7 @@ class TabularPlanner(Planner):
         """Return the table key of ``state`` (its bin centre when discretised)."""
         values = as_state(state)
         if self.discretizer is not None:
-            values = self.discretizer.center(values)
+            values = self.discretizer.snap(values)
         return tuple(values.tolist())
 
     # Subclass hooks and helpers.

@@ -9,7 +9,7 @@ prediction for (node, action), and on the way back updates ``Q(s, a)`` with lear
 ``lambda (r + gamma v) + (1 - lambda) max_a Q(s, a)``.
 
 Continuous states are planned over the bins of a :class:`Discretizer` while the rollout
-tracks the true state: the model is asked at the bin's centre, the predicted change is
+tracks the true state: the model is asked at the nearest grid point, the predicted change is
 added to the true state, and a next state outside the feature bounds leaves the state as
 it was.
 
@@ -119,14 +119,14 @@ def _row_of(key, keys, table, q, visits, acts, pred_off, ctx, rng):
 
 @numba.njit(nogil=True, cache=True)
 def _make_key(x, hist, lo, width, bins, key):
-    """Write the node key of true state ``x`` and history ``hist`` (bin centres) into ``key``."""
+    """Write the node key of true state ``x`` and history ``hist`` (grid points) into ``key``."""
     n = x.size
     for f in range(n):
         value = x[f]
         if bins[f] > 0 and width[f] > 0:
-            idx = np.floor((value - lo[f]) / width[f])
-            idx = min(max(idx, 0.0), bins[f] - 1.0)
-            value = lo[f] + (idx + 0.5) * width[f]
+            idx = np.floor((value - lo[f]) / width[f] + 0.5)  # as Discretizer.snap
+            idx = min(max(idx, 0.0), float(bins[f]))
+            value = lo[f] + idx * width[f]
         key[f] = value + 0.0  # folds -0.0 into 0.0 for the hash
     for j in range(hist.size):
         key[n + j] = hist[j]
