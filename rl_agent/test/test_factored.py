@@ -94,11 +94,17 @@ def test_delayed_effect_is_learnt_through_history():
 
 def test_terminal_transitions_train_only_reward_and_termination():
     model = FactoredModel(DESC, n_trees=1, seed=0)
-    model.update([Experience([1.0, 1.0], 0, 5.0, [9.0, 9.0], True)])
+    model.update([Experience([1.0, 1.0], 0, -0.5, [9.0, 9.0], True)])
     assert model.feature_forests[0].n_examples == 0 and model.reward_forest.n_examples == 1
     p = model.query(np.array([1.0, 1.0]), 0)
-    assert p.known and p.terminal == 1.0 and p.reward == 5.0
+    assert p.known and p.terminal == 1.0 and p.reward == -0.5
     assert p.next_states.tolist() == [[1.0, 1.0]]
+
+
+def test_reward_kept_to_the_described_range():
+    model = FactoredModel(DESC, n_trees=1, seed=0)  # rewards in [-1, 0]
+    model.update([Experience([1.0, 1.0], 0, 5.0, [1.0, 1.0], False)])
+    assert model.query(np.array([1.0, 1.0]), 0).reward == 0.0
 
 
 def test_non_episodic_never_terminates():

@@ -8,6 +8,11 @@ from rl_agent.models.packed import pack, query_packed
 from rl_common import EnvDescription, Experience
 
 
+def clip_reward(model, reward):
+    desc = model.description
+    return float(np.clip(reward, desc.min_reward, desc.max_reward))
+
+
 def reference(model, x):
     """Combine the forests' Python predictions the way the packed query must."""
     n = model.n_features
@@ -21,7 +26,13 @@ def reference(model, x):
         terminal = float(np.clip(tv, 0, 1) @ tp)
         conf += model.terminal_forest.confidence(x)
     if model.feature_forests[0].n_examples == 0:
-        return x[None, :n], np.ones(1), float(reward_v @ reward_p), terminal, conf / (n + 2)
+        return (
+            x[None, :n],
+            np.ones(1),
+            clip_reward(model, reward_v @ reward_p),
+            terminal,
+            conf / (n + 2),
+        )
     states, probs = np.zeros((1, 0)), np.ones(1)
     for i, forest in enumerate(model.feature_forests):
         values, p = forest.predict(x)
@@ -35,7 +46,13 @@ def reference(model, x):
         rows, cols = np.nonzero(keep)
         states = np.column_stack([states[rows], values[cols]])
         probs = joint[rows, cols]
-    return states, probs / probs.sum(), float(reward_v @ reward_p), terminal, conf / (n + 2)
+    return (
+        states,
+        probs / probs.sum(),
+        clip_reward(model, reward_v @ reward_p),
+        terminal,
+        conf / (n + 2),
+    )
 
 
 def noisy_grid(episodic, n=300, seed=0):
@@ -65,8 +82,7 @@ def noisy_grid(episodic, n=300, seed=0):
 )
 def test_packed_query_equals_reference(learner, n_trees, combination, episodic):
     desc, exps = noisy_grid(episodic)
-    model = FactoredModel(desc, learner=learner, n_trees=n_trees, combination=combination,
-                          seed=1)
+    model = FactoredModel(desc, learner=learner, n_trees=n_trees, combination=combination, seed=1)
     model.update(exps)
     packed = pack(model)
     rng = np.random.default_rng(2)

@@ -199,7 +199,8 @@ class FactoredModel(Model):
         """Return the prediction for ``action`` in ``state`` after ``history``.
 
         Answered by one compiled call over the packed forests (:mod:`.packed`): reward and
-        termination probability are the means of their forests' distributions; the
+        termination probability are the means of their forests' distributions (the reward
+        clipped to the description's reward range, which a linear leaf can overshoot); the
         confidence is (reward + termination + every feature's confidence) / (n + 2).
 
         Raises:

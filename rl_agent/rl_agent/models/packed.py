@@ -40,8 +40,8 @@ class PackedModel(NamedTuple):
     :data:`INT_FIELDS` one after the other; ``floats`` likewise (offsets stored as floats)
     for :data:`FLOAT_FIELDS`. Two arrays cross into compiled code much faster than
     eighteen. ``params`` is ``[n_features, n_trees, slots, relative, episodic, m, min_prob,
-    width, n_inputs]``; ``coef`` is ``(leaves, n_inputs + 1)`` and ``weights``
-    ``(outputs, slots)``, both flattened.
+    width, n_inputs, min_reward, max_reward]``; ``coef`` is ``(leaves, n_inputs + 1)`` and
+    ``weights`` ``(outputs, slots)``, both flattened.
     """
 
     ints: np.ndarray
@@ -132,6 +132,8 @@ def pack(model) -> PackedModel:  # noqa: ANN001 (a FactoredModel; import cycle)
                 model.min_prob,
                 max(1, int(np.diff(start).max(initial=1))),
                 n_inputs,
+                model.description.min_reward,
+                model.description.max_reward,
             ]
         ),
     }
@@ -288,6 +290,8 @@ def query_packed(P, x):  # noqa: N803
     reward = 0.0
     for q in range(out_len[n_features]):
         reward += out_v[n_features, q] * out_p[n_features, q]
+    # a linear leaf can extrapolate past what the domain can pay: keep to its range
+    reward = min(max(reward, params[9]), params[10])
     terminal = 0.0
     confidence = conf[n_features]
     if episodic:
