@@ -220,6 +220,35 @@ def _insert_sorted(X, order, first, n):  # noqa: N803  # pragma: no cover
 
 
 @numba.njit(nogil=True, cache=True)
+def _solve_scaled(gram, rhs):  # pragma: no cover (compiled)
+    """Return the minimum-norm least-squares coefficients from centred normal equations.
+
+    ``gram`` (lower triangle filled; overwritten) and ``rhs`` (overwritten) are the centred
+    cross-products of the inputs and with the output. Columns are scaled to unit norm and
+    eigenvalues below ``_EIG_CUTOFF`` of the largest are dropped, so collinear inputs (the
+    one-hot actions) get finite coefficients.
+    """
+    k = rhs.size
+    scale = np.empty(k)
+    for a in range(k):
+        scale[a] = np.sqrt(gram[a, a]) if gram[a, a] > 0.0 else 1.0
+    for a in range(k):
+        rhs[a] /= scale[a]
+        for b in range(a + 1):
+            gram[a, b] /= scale[a] * scale[b]
+            gram[b, a] = gram[a, b]
+    eigval, eigvec = np.linalg.eigh(gram)
+    cutoff = _EIG_CUTOFF * eigval[-1]
+    proj = eigvec.T @ rhs
+    for e in range(k):
+        proj[e] = proj[e] / eigval[e] if eigval[e] > cutoff else 0.0
+    beta = eigvec @ proj
+    for a in range(k):
+        beta[a] /= scale[a]
+    return beta
+
+
+@numba.njit(nogil=True, cache=True)
 def fit_linear(X, y, rows, mask, coef):  # noqa: N803  # pragma: no cover
     """Least-squares fit of ``y[rows]`` on the masked inputs of ``X[rows]``, into ``coef``.
 
@@ -265,22 +294,9 @@ def fit_linear(X, y, rows, mask, coef):  # noqa: N803  # pragma: no cover
                 rhs[a] += xc[a] * yc
                 for b in range(a + 1):
                     gram[a, b] += xc[a] * xc[b]
-        scale = np.zeros(k)
+        beta = _solve_scaled(gram, rhs)
         for a in range(k):
-            scale[a] = np.sqrt(gram[a, a])
-        for a in range(k):
-            rhs[a] /= scale[a]
-            for b in range(a + 1):
-                gram[a, b] /= scale[a] * scale[b]
-                gram[b, a] = gram[a, b]
-        eigval, eigvec = np.linalg.eigh(gram)
-        cutoff = _EIG_CUTOFF * eigval[-1]
-        proj = eigvec.T @ rhs
-        for e in range(k):
-            proj[e] = proj[e] / eigval[e] if eigval[e] > cutoff else 0.0
-        beta = eigvec @ proj
-        for a in range(k):
-            c = beta[a] / scale[a]
+            c = beta[a]
             coef[used[a]] = c
             coef[d] -= c * mean[a]
             if c != 0.0:
@@ -317,7 +333,6 @@ def _fit_from_sums(X, y, rows, mask, x_min, x_max, prod, sums, shift, gram, coef
     n_coef = 0
     if k > 0:
         rhs = np.empty(k)
-        scale = np.empty(k)
         g = gram[:k, :k]
         for a in range(k):
             ja = used[a]
@@ -325,21 +340,9 @@ def _fit_from_sums(X, y, rows, mask, x_min, x_max, prod, sums, shift, gram, coef
             for b in range(a + 1):
                 jb = used[b]
                 g[a, b] = prod[ja, jb] - sums[ja] * sums[jb] / n
+        beta = _solve_scaled(g, rhs)
         for a in range(k):
-            scale[a] = np.sqrt(g[a, a]) if g[a, a] > 0.0 else 1.0
-        for a in range(k):
-            rhs[a] /= scale[a]
-            for b in range(a + 1):
-                g[a, b] /= scale[a] * scale[b]
-                g[b, a] = g[a, b]
-        eigval, eigvec = np.linalg.eigh(g)
-        cutoff = _EIG_CUTOFF * eigval[-1]
-        proj = eigvec.T @ rhs
-        for e in range(k):
-            proj[e] = proj[e] / eigval[e] if eigval[e] > cutoff else 0.0
-        beta = eigvec @ proj
-        for a in range(k):
-            c = beta[a] / scale[a]
+            c = beta[a]
             coef[used[a]] = c
             coef[d] -= c * (shift[used[a]] + sums[used[a]] / n)
             if c != 0.0:
