@@ -6,6 +6,10 @@ some of them, as the release's named agents do (``texplore`` is the model-based 
 five C4.5 trees averaged and UCT); the user's options override the preset::
 
     agent = make_agent("texplore", description, seed=2, nmodels=3)
+
+The tabular agents (Q-learning, Sarsa, Dyna, saved policy) also take ``nstates`` and
+``bins``: with either set they are wrapped in :class:`Discretizing` and see grid points of
+continuous states; the model-based agent plans on such a grid itself.
 """
 
 from __future__ import annotations
@@ -14,12 +18,14 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
 from typing import Any
 
+from rl_agent.agents.discretizing import Discretizing
 from rl_agent.agents.dyna import Dyna
 from rl_agent.agents.model_based import ModelBasedAgent
 from rl_agent.agents.qlearner import QLearner
 from rl_agent.agents.random_agent import RandomAgent
 from rl_agent.agents.sarsa import Sarsa
 from rl_agent.agents.saved_policy import SavedPolicy
+from rl_agent.planners.base import make_discretizer
 from rl_common import Agent, EnvDescription
 from rl_common.options import OptionSpec, lookup, option_specs, validate
 
@@ -31,14 +37,21 @@ class AgentSpec:
     cls: type[Agent]
     summary: str
     preset: Mapping[str, Any] = field(default_factory=dict)
+    #: whether the agent takes ``nstates``/``bins`` through the :class:`Discretizing` wrapper
+    #: (the model-based agent plans on a grid itself).
+    discretized: bool = False
 
 
 AGENTS: dict[str, AgentSpec] = {
     "random": AgentSpec(RandomAgent, "uniformly random actions (a baseline)"),
-    "qlearner": AgentSpec(QLearner, "tabular Q-learning, epsilon-greedy"),
-    "sarsa": AgentSpec(Sarsa, "tabular Sarsa(lambda) with replacing traces"),
-    "dyna": AgentSpec(Dyna, "Q-learning plus k replayed updates from a tabular model"),
-    "savedpolicy": AgentSpec(SavedPolicy, "acts greedily from a saved Q table (filename)"),
+    "qlearner": AgentSpec(QLearner, "tabular Q-learning, epsilon-greedy", discretized=True),
+    "sarsa": AgentSpec(Sarsa, "tabular Sarsa(lambda) with replacing traces", discretized=True),
+    "dyna": AgentSpec(
+        Dyna, "Q-learning plus k replayed updates from a tabular model", discretized=True
+    ),
+    "savedpolicy": AgentSpec(
+        SavedPolicy, "acts greedily from a saved Q table (filename)", discretized=True
+    ),
     "modelbased": AgentSpec(ModelBasedAgent, "one C4.5 tree, greedy, UCT"),
     "texplore": AgentSpec(
         ModelBasedAgent,
@@ -61,6 +74,9 @@ def agent_options(name: str) -> dict[str, OptionSpec]:
     """
     spec = lookup(AGENTS, name, "agent")
     options = option_specs(spec.cls)
+    if spec.discretized:
+        options["nstates"] = OptionSpec("nstates", int, 0, arg="nstates")
+        options["bins"] = OptionSpec("bins", str, "", arg="bins")
     for key, value in spec.preset.items():
         options[key] = replace(options[key], default=value)
     return options
@@ -77,4 +93,9 @@ def make_agent(name: str, description: EnvDescription, **options: Any) -> Agent:
     spec = lookup(AGENTS, name, "agent")
     specs = agent_options(name)
     chosen = validate(specs, {**spec.preset, **options}, f"agent {name!r}")
-    return spec.cls(description, **chosen)
+    if not spec.discretized:
+        return spec.cls(description, **chosen)
+    nstates, bins = chosen.pop("nstates", 0), chosen.pop("bins", "")
+    grid = make_discretizer(description.min_state, description.max_state, nstates, bins)
+    agent = spec.cls(description, **chosen)
+    return agent if grid is None else Discretizing(agent, grid)

@@ -16,7 +16,7 @@ from rl_agent.models.factored import FactoredModel
 from rl_agent.models.forest import Combination
 from rl_agent.models.model import Model
 from rl_agent.models.rmax import RMaxModel
-from rl_agent.planners.base import Discretizer, Planner
+from rl_agent.planners.base import Planner, make_discretizer
 from rl_agent.planners.policy_iteration import PolicyIteration
 from rl_agent.planners.sweeping import PrioritizedSweeping
 from rl_agent.planners.uct import UCT
@@ -153,15 +153,9 @@ class ModelBasedAgent(Agent):
                 n=n,
                 v=v,
             )
-        discretizer = None
-        if bins:
-            try:
-                per_feature = [int(b) for b in bins.split(",")]
-            except ValueError:
-                raise ValueError(f"bins must be comma-separated integers, got {bins!r}") from None
-            discretizer = Discretizer(description.min_state, description.max_state, per_feature)
-        elif nstates:
-            discretizer = Discretizer(description.min_state, description.max_state, nstates)
+        discretizer = make_discretizer(
+            description.min_state, description.max_state, nstates, bins
+        )
         budget = None if rollouts else 1.0 / actrate
         self.planner: Planner
         if planner_kind == "uct":

@@ -90,3 +90,33 @@ class Discretizer:
         on = (self.bins > 0) & (self.width > 0)
         out[on] = self.min_state[on] + self.index(state)[on] * self.width[on]
         return out
+
+
+def make_discretizer(
+    min_state: np.ndarray, max_state: np.ndarray, nstates: int = 0, bins: str = ""
+) -> Discretizer | None:
+    """Return the grid that the ``nstates`` / ``bins`` options ask for, or None for none.
+
+    Args:
+        min_state: minimum of each feature.
+        max_state: maximum of each feature.
+        nstates: steps for every feature (0: no grid).
+        bins: steps per feature, comma-separated (``"12,120,4,10"``); overrides ``nstates``.
+
+    Raises:
+        ValueError: if ``bins`` is not a list of integers, one per feature, or a count is
+            negative.
+    """
+    if bins:
+        try:
+            per_feature = [int(b) for b in bins.split(",")]
+        except ValueError:
+            raise ValueError(f"bins must be comma-separated integers, got {bins!r}") from None
+        if len(per_feature) != len(min_state):
+            raise ValueError(f"bins needs one count per feature ({len(min_state)}), got {bins!r}")
+        return Discretizer(min_state, max_state, per_feature)
+    if nstates < 0:
+        raise ValueError(f"nstates must be >= 0, got {nstates}")
+    if nstates:
+        return Discretizer(min_state, max_state, nstates)
+    return None
