@@ -8,7 +8,7 @@ from collections import deque
 import numpy as np
 import pytest
 
-from rl_common import EnvDescription, Experience
+from rl_common import EnvDescription, Environment, Experience
 from rl_env.envs.taxi import Taxi
 
 # The 5-state chain of the model-free agent tests: states 0..4, actions 0 left and 1 right.
@@ -102,3 +102,41 @@ def taxi_rewards(agent, episodes=300, cap=200, seed=5):
             action = agent.next_action(reward, env.sensation())
         totals.append(total)
     return np.array(totals)
+
+
+class Corridor(Environment):
+    """Cells 0..6, start at 0; action 1 moves right, 0 left; reaching 6 ends with +10."""
+
+    def __init__(self, *, seed=None):
+        super().__init__(EnvDescription(2, [0.0], [6.0], 10.0, 11.0, True, False), seed=seed)
+        self.pos = 0
+
+    def sensation(self):
+        return np.array([float(self.pos)])
+
+    def _apply(self, action):
+        self.pos = max(0, self.pos - 1) if action == 0 else self.pos + 1
+        return 10.0 if self.pos == 6 else -1.0
+
+    def terminal(self):
+        return self.pos == 6
+
+    def reset(self):
+        self.pos = 0
+
+
+def run_episodes(agent, env, episodes, cap=60):
+    lengths = []
+    for _ in range(episodes):
+        env.reset()
+        action = agent.first_action(env.sensation())
+        steps = 0
+        while steps < cap:
+            steps += 1
+            reward = env.apply(action)
+            if env.terminal():
+                agent.last_action(reward)
+                break
+            action = agent.next_action(reward, env.sensation())
+        lengths.append(steps)
+    return lengths

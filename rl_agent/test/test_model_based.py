@@ -1,50 +1,11 @@
-import numpy as np
 import pytest
 
+from conftest import Corridor, run_episodes
 from rl_agent import AGENTS, agent_options, make_agent
 from rl_agent.agents.model_based import ModelBasedAgent
-from rl_common import EnvDescription, Environment
 from rl_env import ENVIRONMENTS, make
 
 CONTINUOUS = {"mcar", "cartpole", "car2to7", "car7to2", "carrandom", "car2to5"}
-
-
-class Corridor(Environment):
-    """Cells 0..6, start at 0; action 1 moves right, 0 left; reaching 6 ends with +10."""
-
-    def __init__(self, *, seed=None):
-        super().__init__(EnvDescription(2, [0.0], [6.0], 10.0, 11.0, True, False), seed=seed)
-        self.pos = 0
-
-    def sensation(self):
-        return np.array([float(self.pos)])
-
-    def _apply(self, action):
-        self.pos = max(0, self.pos - 1) if action == 0 else self.pos + 1
-        return 10.0 if self.pos == 6 else -1.0
-
-    def terminal(self):
-        return self.pos == 6
-
-    def reset(self):
-        self.pos = 0
-
-
-def run_episodes(agent, env, episodes, cap=60):
-    lengths = []
-    for _ in range(episodes):
-        env.reset()
-        action = agent.first_action(env.sensation())
-        steps = 0
-        while steps < cap:
-            steps += 1
-            reward = env.apply(action)
-            if env.terminal():
-                agent.last_action(reward)
-                break
-            action = agent.next_action(reward, env.sensation())
-        lengths.append(steps)
-    return lengths
 
 
 @pytest.mark.parametrize("name", ["texplore", "modelbased", "rmax"])
@@ -100,7 +61,8 @@ def test_history_is_zeroed_at_episode_start():
         ({"planner": "astar"}, "unknown planner 'astar'; valid:"),
         ({"explore": "curious"}, "unknown explore 'curious'"),
         ({"model": "tabular", "history": 1}, "does not take a history"),
-        ({"planner": "vi", "history": 2}, "needs the uct planner"),
+        ({"planner": "vi", "history": 2}, "needs the uct or mbs planner"),
+        ({"planner": "mbs"}, "needs the known delay"),
         ({"explore": "variancenovelty", "history": 1}, "does not take a history yet"),
         ({"actrate": 0.0}, "actrate"),
         ({"gamma": 1.5}, "gamma"),

@@ -8,15 +8,19 @@ learning and planning in parallel) builds on it in ``rl_agent.realtime``.
 from __future__ import annotations
 
 from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
 
 import numpy as np
 
+from rl_agent.agents.files import read_archive, write_archive
 from rl_agent.models.exploration import MODES, ExplorationModel
 from rl_agent.models.factored import FactoredModel
 from rl_agent.models.forest import Combination
 from rl_agent.models.model import Model
 from rl_agent.models.rmax import RMaxModel
 from rl_agent.planners.base import Planner, make_discretizer
+from rl_agent.planners.mbs import MBS
 from rl_agent.planners.policy_iteration import PolicyIteration
 from rl_agent.planners.sweeping import PrioritizedSweeping
 from rl_agent.planners.uct import UCT
@@ -35,8 +39,50 @@ PLANNER_NAMES = {
     "vi": "vi", "valueiteration": "vi",
     "pi": "pi", "policyiteration": "pi",
     "sweeping": "sweeping", "prioritizedsweeping": "sweeping",
-    "uct": "uct",
+    "uct": "uct", "delayeduct": "uct",
+    "mbs": "mbs",
 }
+
+#: The ``format`` of a saved model-based agent's header, and its version.
+FORMAT = "texplore-modelbased"
+VERSION = 1
+
+
+def _parse_log(
+    where: str, arrays: dict[str, np.ndarray], num_actions: int, num_features: int
+) -> tuple[list[Experience], list[tuple[int, ...]]]:
+    """Check the experience arrays of a saved agent and return its experiences and histories."""
+
+    def bad(reason: str) -> ValueError:
+        return ValueError(f"malformed model-based agent file {where!r}: {reason}")
+
+    states, next_states = arrays["states"], arrays["next_states"]
+    actions, rewards = arrays["actions"], arrays["rewards"]
+    terminals, histories = arrays["terminals"], arrays["histories"]
+    count = actions.shape[0] if actions.ndim == 1 else -1
+    if count < 0 or any(
+        a.shape[0] != count for a in (states, next_states, rewards, terminals, histories)
+    ):
+        raise bad("the experience arrays must have one row per experience")
+    if states.shape[1:] != (num_features,) or next_states.shape[1:] != (num_features,):
+        raise bad(f"states and next_states must have shape (n, {num_features})")
+    if states.dtype.kind != "f" or next_states.dtype.kind != "f" or rewards.dtype.kind != "f":
+        raise bad("states, next_states and rewards must be float arrays")
+    if actions.dtype.kind not in "iu" or histories.dtype.kind not in "iu" or histories.ndim != 2:
+        raise bad("actions and histories must be integer arrays")
+    if terminals.dtype != bool or rewards.ndim != 1 or terminals.ndim != 1:
+        raise bad("rewards must be floats and terminals booleans, one per experience")
+    if not all(np.isfinite(a).all() for a in (states, next_states, rewards)):
+        raise bad("states, next_states and rewards must be finite")
+    if ((actions < 0) | (actions >= num_actions)).any():
+        raise bad(f"an action is outside 0..{num_actions - 1}")
+    if ((histories < -1) | (histories >= num_actions)).any():
+        raise bad(f"a history action is outside 0..{num_actions - 1} (or -1 for none)")
+    experiences = [
+        Experience(s, int(a), float(r), ns, bool(t))
+        for s, a, r, ns, t in zip(states, actions, rewards, next_states, terminals, strict=True)
+    ]
+    return experiences, [tuple(int(a) for a in h if a >= 0) for h in histories]
 
 
 def _choice(table: dict[str, str], value: str, what: str) -> str:
@@ -54,13 +100,16 @@ class ModelBasedAgent(Agent):
         description: the environment's description.
         model: ``c45tree`` (alias ``tree``, ``texplore``), ``m5tree``, ``stump``,
             ``linearsplits`` (factored forests) or ``tabular`` (alias ``rmax``: R-MAX counts).
-        planner: ``uct``, ``vi``/``valueiteration``, ``pi``/``policyiteration``,
-            ``sweeping``/``prioritizedsweeping``.
+        planner: ``uct`` (alias ``delayeduct``: with a history its search nodes are state
+            plus history), ``vi``/``valueiteration``, ``pi``/``policyiteration``,
+            ``sweeping``/``prioritizedsweeping``, or ``mbs`` (model-based simulation of a
+            known action delay of ``history`` steps, planning with value iteration).
         explore: exploration, one of :data:`rl_agent.models.exploration.MODES`.
         combo: how forests combine their trees: average, best, weighted, separate.
         nmodels: trees per forest.
         reltrans: predict feature changes (relative transitions) instead of next values.
-        history: number of past actions in the model's inputs and UCT's nodes (delays).
+        history: number of past actions in the model's inputs and UCT's nodes (delays);
+            with ``mbs``, the known delay k instead (the model then takes no history).
         nstates: bins per feature for planning on continuous states (0: plan on exact
             states).
         bins: bins for each feature, comma-separated (``"12,120,4,10"``), instead of one
@@ -77,8 +126,8 @@ class ModelBasedAgent(Agent):
         seed: seed of the agent's random stream (model, planner, exploration).
 
     Raises:
-        ValueError: for unknown names or incompatible options (R-MAX with relative
-            transitions or a history, a history with a planner other than UCT).
+        ValueError: for unknown names or incompatible options (R-MAX with a history but
+            not ``mbs``, a history with a planner other than UCT or MBS, MBS without one).
     """
 
     def __init__(
@@ -108,76 +157,100 @@ class ModelBasedAgent(Agent):
         planner_kind = _choice(PLANNER_NAMES, planner, "planner")
         if explore not in MODES:
             raise ValueError(f"unknown explore {explore!r}; valid: {', '.join(MODES)}")
+        if combo.lower() not in {c.value for c in Combination}:
+            valid = ", ".join(c.value for c in Combination)
+            raise ValueError(f"unknown combo {combo!r}; valid: {valid}")
         if actrate <= 0:
             raise ValueError(f"actrate must be > 0, got {actrate}")
         if not 0 < gamma <= 1:
             raise ValueError(f"gamma must be in (0, 1], got {gamma}")
         if history < 0 or nstates < 0 or rollouts < 0 or nmodels < 1:
             raise ValueError("history, nstates and rollouts must be >= 0 and nmodels >= 1")
-        if learner == "rmax" and history:
+        if planner_kind == "mbs" and not history:
+            raise ValueError("the mbs planner needs the known delay as history (>= 1)")
+        if learner == "rmax" and history and planner_kind != "mbs":
             raise ValueError("the tabular (R-MAX) model does not take a history: use a tree")
-        if history and planner_kind != "uct":
-            raise ValueError("a history (delayed domains) needs the uct planner")
-        if history and explore not in ("greedy", "epsilongreedy"):
+        if history and planner_kind not in ("uct", "mbs"):
+            raise ValueError("a history (delayed domains) needs the uct or mbs planner")
+        if history and planner_kind == "uct" and explore not in ("greedy", "epsilongreedy"):
             raise ValueError(f"explore {explore!r} does not take a history yet: use greedy")
         self.description = description
+        self.options: dict[str, Any] = {
+            "model": model, "planner": planner, "explore": explore, "combo": combo,
+            "nmodels": nmodels, "reltrans": reltrans, "history": history, "nstates": nstates,
+            "bins": bins, "m": m, "v": v, "n": n, "gamma": gamma, "lambda": lambda_,
+            "epsilon": epsilon, "actrate": actrate, "rollouts": rollouts,
+            "seed": seed if isinstance(seed, int) else None,
+        }
+        self._learner = learner
+        self._planner_kind = planner_kind
         self.rng = make_rng(seed)
         self.num_actions = description.num_actions
         self.explore = explore
         self.epsilon = epsilon
-        self.history_length = history
+        #: actions in the model's inputs and UCT's nodes (0 with MBS, whose delay is k).
+        self.history_length = 0 if planner_kind == "mbs" else history
+        self.model: Model
+        self.planner: Planner
+        self.model, self.planner = self._build()
+        self._log: list[tuple[Experience, tuple[int, ...]]] = []
+        self._restart()
+
+    def _build(self) -> tuple[Model, Planner]:
+        """Return a new, untrained model and a planner on it, as the options ask."""
+        o, d = self.options, self.description
         base: Model
-        if learner == "rmax":
-            base = RMaxModel(description.num_actions, n_features=description.num_states, m=m)
+        if self._learner == "rmax":
+            base = RMaxModel(d.num_actions, n_features=d.num_states, m=o["m"])
         else:
             base = FactoredModel(
-                description,
-                learner=learner,
-                n_trees=nmodels,
-                combination=Combination(combo),
-                relative=reltrans,
-                history=history,
-                m=m,
+                d,
+                learner=self._learner,
+                n_trees=o["nmodels"],
+                combination=Combination(o["combo"].lower()),
+                relative=o["reltrans"],
+                history=self.history_length,
+                m=o["m"],
                 seed=self.rng,
             )
-        qmax = description.max_reward / (1.0 - gamma) if gamma < 1 else description.max_reward
-        if explore in ("greedy", "epsilongreedy"):
-            self.model: Model = base
-        else:
-            self.model = ExplorationModel(
+        gamma = o["gamma"]
+        model: Model = base
+        if self.explore not in ("greedy", "epsilongreedy"):
+            qmax = d.max_reward / (1.0 - gamma) if gamma < 1 else d.max_reward
+            model = ExplorationModel(
                 base,
-                explore,
-                min_state=description.min_state,
-                max_state=description.max_state,
+                self.explore,
+                min_state=d.min_state,
+                max_state=d.max_state,
                 qmax=qmax,
-                n=n,
-                v=v,
+                n=o["n"],
+                v=o["v"],
             )
-        discretizer = make_discretizer(
-            description.min_state, description.max_state, nstates, bins
-        )
-        budget = None if rollouts else 1.0 / actrate
-        self.planner: Planner
-        if planner_kind == "uct":
-            self.planner = UCT(
-                description.num_actions,
+        discretizer = make_discretizer(d.min_state, d.max_state, o["nstates"], o["bins"])
+        planner: Planner
+        if self._planner_kind == "uct":
+            planner = UCT(
+                d.num_actions,
                 gamma=gamma,
-                lambda_=lambda_,
-                reward_range=description.reward_range,
-                max_rollouts=rollouts or 500000,
-                max_time=budget,
+                lambda_=o["lambda"],
+                reward_range=d.reward_range,
+                max_rollouts=o["rollouts"] or 500000,
+                max_time=None if o["rollouts"] else 1.0 / o["actrate"],
                 discretizer=discretizer,
-                history=history,
+                history=self.history_length,
                 seed=self.rng,
             )
         else:
-            cls = {"vi": ValueIteration, "pi": PolicyIteration, "sweeping": PrioritizedSweeping}[
-                planner_kind
-            ]
-            self.planner = cls(
-                description.num_actions, gamma=gamma, discretizer=discretizer, seed=self.rng
-            )
-        self.planner.set_model(self.model)
+            kind = "vi" if self._planner_kind == "mbs" else self._planner_kind
+            cls = {"vi": ValueIteration, "pi": PolicyIteration, "sweeping": PrioritizedSweeping}
+            planner = cls[kind](d.num_actions, gamma=gamma, discretizer=discretizer, seed=self.rng)
+            if self._planner_kind == "mbs":
+                planner = MBS(planner, o["history"])
+        planner.set_model(model)
+        return model, planner
+
+    def _restart(self) -> None:
+        """Forget the current episode."""
         self._history: list[int] = []
         self._prev_state: np.ndarray | None = None
         self._prev_action = 0
@@ -197,11 +270,24 @@ class ModelBasedAgent(Agent):
 
     def _learn(self, reward: float, next_state: np.ndarray, terminal: bool) -> None:
         experience = Experience(self._prev_state, self._prev_action, reward, next_state, terminal)
+        if isinstance(self.planner, MBS):
+            effective = self.planner.effective(experience)
+            if effective is None:
+                return
+            experience = effective
+        self._train([experience], [self._prev_history])
+
+    def _train(
+        self, experiences: Sequence[Experience], histories: Sequence[tuple[int, ...]]
+    ) -> None:
+        """Train the model, show the planner the experiences, re-plan if the model changed."""
+        self._log.extend(zip(experiences, histories, strict=True))
         if isinstance(self.model, FactoredModel):
-            changed = self.model.update([experience], [self._prev_history])
+            changed = self.model.update(experiences, histories)
         else:
-            changed = self.model.update([experience])
-        self.planner.observe(experience)
+            changed = self.model.update(experiences)
+        for experience in experiences:
+            self.planner.observe(experience)
         if changed:
             self.planner.plan_on_new_model()
 
@@ -222,10 +308,79 @@ class ModelBasedAgent(Agent):
 
     def seed_with(self, experiences: Sequence[Experience]) -> None:
         """Train the model on the environment's seed experiences and re-plan."""
-        if not experiences:
-            return
-        changed = self.model.update(list(experiences))
-        for experience in experiences:
-            self.planner.observe(experience)
-        if changed:
-            self.planner.plan_on_new_model()
+        if experiences:
+            self._train(list(experiences), [()] * len(experiences))
+
+    def save(self, path: str | Path) -> None:
+        """Write every experience the model was trained on, and the options, to ``path``.
+
+        The npz archive of :mod:`rl_agent.agents.files` (header format :data:`FORMAT`) with
+        the arrays ``states``, ``actions``, ``rewards``, ``next_states``, ``terminals`` and
+        ``histories`` (-1 where a history is shorter); docs/agents.md has the layout.
+        """
+        d = self.description
+        experiences = [e for e, _ in self._log]
+        k = self.history_length
+        histories = np.full((len(self._log), k), -1, dtype=np.int64)
+        for row, (_, h) in zip(histories, self._log, strict=True):
+            if h:
+                row[k - len(h) :] = h
+        header = {
+            "format": FORMAT,
+            "version": VERSION,
+            "agent": "modelbased",
+            "num_actions": d.num_actions,
+            "num_features": d.num_states,
+            "history": k,
+            "options": self.options,
+        }
+        write_archive(
+            path,
+            header,
+            {
+                "states": np.array([e.state for e in experiences]).reshape(-1, d.num_states),
+                "actions": np.array([e.action for e in experiences], dtype=np.int64),
+                "rewards": np.array([e.reward for e in experiences], dtype=np.float64),
+                "next_states": np.array([e.next_state for e in experiences]).reshape(
+                    -1, d.num_states
+                ),
+                "terminals": np.array([e.terminal for e in experiences], dtype=bool),
+                "histories": histories,
+            },
+        )
+
+    def load(self, path: str | Path) -> None:
+        """Replace the model by one trained on the experiences saved at ``path``; re-plan.
+
+        The new model and planner are drawn from this agent's random stream, so two agents
+        with the same options and seed that load the same file act the same, bit for bit
+        (the saving agent's own trees, grown one experience at a time, may differ). The
+        episode restarts.
+
+        Raises:
+            FileNotFoundError: if there is no file at ``path``.
+            ValueError: if the file is malformed, or its actions, features or history
+                length differ from this agent's.
+        """
+        d = self.description
+        where = str(path)
+        header, arrays = read_archive(
+            path,
+            kind="model-based agent",
+            fmt=FORMAT,
+            version=VERSION,
+            required=("states", "actions", "rewards", "next_states", "terminals", "histories"),
+            num_actions=d.num_actions,
+            num_features=d.num_states,
+        )
+        if header.get("history") != self.history_length:
+            raise ValueError(
+                f"{where!r} holds a history of {header.get('history')!r} actions, "
+                f"this agent uses {self.history_length}"
+            )
+        experiences, histories = _parse_log(where, arrays, d.num_actions, d.num_states)
+        self.model, self.planner = self._build()
+        self._log = []
+        self._restart()
+        if experiences:
+            self._train(experiences, histories)

@@ -20,8 +20,6 @@ An agent may add arrays of its own (named ``extra_<name>``, for example Dyna's m
 
 from __future__ import annotations
 
-import json
-import zipfile
 from abc import abstractmethod
 from collections.abc import Iterator, Mapping, Sequence
 from pathlib import Path
@@ -29,6 +27,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 
+from rl_agent.agents.files import read_archive, write_archive
 from rl_common import Agent, EnvDescription, Experience
 from rl_common.experience import as_state
 from rl_common.seeding import SeedLike, make_rng
@@ -120,10 +119,8 @@ def save_qtable(
         "options": dict(options),
     }
     states, q = table.to_arrays(num_features)
-    arrays = {_EXTRA + name: np.asarray(value) for name, value in (extra or {}).items()}
-    # an open file keeps numpy from appending ".npz" to the name
-    with open(path, "wb") as handle:
-        np.savez(handle, header=np.array(json.dumps(header)), states=states, q=q, **arrays)
+    arrays = {_EXTRA + name: value for name, value in (extra or {}).items()}
+    write_archive(path, header, {"states": states, "q": q, **arrays})
 
 
 def load_qtable(
@@ -141,45 +138,21 @@ def load_qtable(
         ValueError: if the file is not a valid Q-table file, or does not match
             ``num_actions`` or ``num_features``.
     """
-    path = Path(path)
-    if not path.is_file():
-        raise FileNotFoundError(f"no Q-table file at {str(path)!r}")
-    try:
-        with np.load(path, allow_pickle=False) as archive:
-            arrays = {name: archive[name] for name in archive.files}
-    except (ValueError, OSError, EOFError, zipfile.BadZipFile, AttributeError) as exc:
-        raise ValueError(f"{str(path)!r} is not a Q-table .npz file: {exc}") from None
-    return _parse(str(path), arrays, num_actions, num_features)
+    where = str(path)
+    header, arrays = read_archive(
+        path,
+        kind="Q-table",
+        fmt=FORMAT,
+        version=VERSION,
+        required=("states", "q"),
+        num_actions=num_actions,
+        num_features=num_features,
+    )
 
-
-def _parse(
-    where: str,
-    arrays: dict[str, np.ndarray],
-    num_actions: int | None,
-    num_features: int | None,
-) -> tuple[QTable, dict[str, Any], dict[str, np.ndarray]]:
     def bad(reason: str) -> ValueError:
         return ValueError(f"malformed Q-table file {where!r}: {reason}")
 
-    missing = {"header", "states", "q"} - set(arrays)
-    if missing:
-        raise bad(f"missing array(s) {', '.join(sorted(missing))}")
-    raw = arrays["header"]
-    if raw.shape != () or raw.dtype.kind != "U":
-        raise bad("the header is not a string")
-    try:
-        header = json.loads(str(raw))
-    except json.JSONDecodeError as exc:
-        raise bad(f"the header is not JSON: {exc}") from None
-    if not isinstance(header, dict) or header.get("format") != FORMAT:
-        raise bad(f"the header does not declare format {FORMAT!r}")
-    if header.get("version") != VERSION:
-        raise bad(f"unsupported version {header.get('version')!r}")
-    n_act, n_feat = header.get("num_actions"), header.get("num_features")
-    if not (isinstance(n_act, int) and n_act >= 1 and isinstance(n_feat, int) and n_feat >= 0):
-        raise bad("num_actions must be an int >= 1 and num_features an int >= 0")
-    if not isinstance(header.get("options", {}), dict):
-        raise bad("options must be a JSON object")
+    n_act, n_feat = header["num_actions"], header["num_features"]
     states, q = arrays["states"], arrays["q"]
     if states.dtype.kind != "f" or q.dtype.kind != "f":
         raise bad("states and q must be float arrays")
@@ -191,12 +164,6 @@ def _parse(
         raise bad("states and q must be finite")
     if len({tuple(s) for s in states.tolist()}) != states.shape[0]:
         raise bad("a state appears twice")
-    if num_actions is not None and n_act != num_actions:
-        raise ValueError(f"{where!r} has {n_act} actions, the environment has {num_actions}")
-    if num_features is not None and n_feat != num_features:
-        raise ValueError(
-            f"{where!r} has {n_feat} state features, the environment has {num_features}"
-        )
     initial = header.get("options", {}).get("initialvalue", 0.0)
     if not isinstance(initial, (int, float)) or isinstance(initial, bool):
         raise bad("options.initialvalue must be a number")
