@@ -7,6 +7,10 @@
   <maintainer email="dev@texplore-ros2.invalid">texplore-ros2 developers</maintainer>
   <license>BSD-3-Clause</license>
 
+  <exec_depend>python3-matplotlib</exec_depend>
+  <exec_depend>python3-numpy</exec_depend>
+  <exec_depend>python3-scipy</exec_depend>
+  <exec_depend>python3-yaml</exec_depend>
   <exec_depend>rl_agent</exec_depend>
   <exec_depend>rl_common</exec_depend>
   <exec_depend>rl_env</exec_depend>

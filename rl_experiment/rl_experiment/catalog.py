@@ -1,0 +1,94 @@
+"""Every agent and environment option, gathered from the registries' typed option specs.
+
+The runner's flags are this table: a name's type comes from the constructors' type hints,
+its help from their ``Args:`` docstrings, and which agents or domains take it (with what
+default) from ``agent_options`` and ``rl_env.registry.option_specs``. ``seed`` is left out:
+the runner seeds both components itself (see :mod:`rl_experiment.config`).
+"""
+
+from __future__ import annotations
+
+import inspect
+import re
+from dataclasses import dataclass
+from functools import cache
+from typing import Any
+
+from rl_agent.models.exploration import MODES
+from rl_agent.registry import AGENTS, agent_options
+from rl_env.registry import ENVIRONMENTS
+from rl_env.registry import option_specs as env_options
+
+#: The release's other spellings of an option (``--b`` is ``--v``).
+ALIASES = {"b": "v", "discountfactor": "gamma"}
+#: The release's flag that sets a boolean option to False; other booleans get ``--noNAME``.
+NEGATIONS = {"reltrans": "abstrans", "stochastic": "deterministic"}
+#: Help where the owners' docstrings describe only their own case.
+HELP = {
+    "explore": f"exploration of the model-based agents: {', '.join(MODES)}.",
+    "stochastic": "the stochastic version of the domain (noisy moves, random starts; see "
+    "the domain's page).",
+    "nstates": "bins per state feature: tabular agents learn, model-based agents plan, on "
+    "the grid (0: exact states).",
+}
+
+
+@dataclass(frozen=True)
+class Option:
+    """One option of the runner, as taken by any agent or environment.
+
+    Attributes:
+        name: the option's (and the flag's) name.
+        type: bool, int, float or str.
+        help: one sentence from the owners' docstrings.
+        agents: agent name -> its default, for every agent that takes it.
+        envs: environment name -> its default, for every domain that takes it.
+    """
+
+    name: str
+    type: type
+    help: str
+    agents: dict[str, Any]
+    envs: dict[str, Any]
+
+    @property
+    def negation(self) -> str:
+        """The flag name that sets a boolean option to False."""
+        return NEGATIONS.get(self.name, "no" + self.name)
+
+
+def _arg_docs(cls: type) -> dict[str, str]:
+    """Return argument name -> description from the ``Args:`` section of ``cls``'s docstring."""
+    doc = inspect.getdoc(cls) or ""
+    section = re.search(r"^Args:\n((?:[ ]+.*\n?|\n)+)", doc, re.M)
+    if not section:
+        return {}
+    docs: dict[str, str] = {}
+    for entry in re.finditer(r"^    (\w+): (.*(?:\n {8}.*)*)", section.group(1), re.M):
+        text = re.sub(r":\w+:`([^`]+)`", r"\1", " ".join(entry.group(2).split()))
+        docs[entry.group(1)] = text.replace("``", "")
+    return docs
+
+
+@cache
+def options() -> dict[str, Option]:
+    """Return every option that some agent or environment takes, by name (``seed`` left out)."""
+    types: dict[str, type] = {}
+    helps: dict[str, str] = {}
+    takers: dict[str, dict[str, dict[str, Any]]] = {}
+    owners = [(name, spec.cls, agent_options(name), "agents") for name, spec in AGENTS.items()]
+    owners += [(name, spec.cls, env_options(name), "envs") for name, spec in ENVIRONMENTS.items()]
+    for owner, cls, specs, kind in owners:
+        docs = _arg_docs(cls)
+        for name, spec in specs.items():
+            if name == "seed":
+                continue
+            if types.setdefault(name, spec.type) is not spec.type:
+                raise TypeError(
+                    f"option {name!r} is {types[name].__name__} elsewhere but "
+                    f"{spec.type.__name__} in {owner!r}"
+                )
+            if not helps.get(name):
+                helps[name] = HELP.get(name) or docs.get(spec.arg, "")
+            takers.setdefault(name, {"agents": {}, "envs": {}})[kind][owner] = spec.default
+    return {name: Option(name, types[name], helps[name], **takers[name]) for name in sorted(types)}
