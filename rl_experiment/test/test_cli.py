@@ -1,0 +1,161 @@
+import csv
+import json
+
+import pytest
+
+from rl_experiment.cli import main
+
+QUICK = ["--agent", "qlearner", "--env", "taxi", "--nepisodes", "5"]
+
+
+def run(capsys, *argv):
+    code = main(list(argv))
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def rows(path):
+    with open(path, newline="") as f:
+        return list(csv.DictReader(f))
+
+
+def without_wall(path):
+    return [{k: v for k, v in row.items() if k != "wall_seconds"} for row in rows(path)]
+
+
+@pytest.mark.parametrize(
+    "argv,message",
+    [
+        (["--foo"], "unrecognized arguments: --foo"),
+        (["--gamma", "abc"], "argument --gamma/--discountfactor: invalid float value: 'abc'"),
+        (["--nepisodes", "x"], "invalid int value"),
+        (["--seeds", "3-1"], "runs backwards"),
+        (["--seed", "-2"], "seed must be a number >= 0"),
+        (["--model", "m5tree"], "--model is not an option of agent 'qlearner' or environment"),
+        (["--lag"], "environment 'taxi' takes --stochastic/--deterministic"),
+        (["--nepisodes", "0"], "--nepisodes must be >= 1"),
+        (["--workers", "0"], "--workers must be >= 1"),
+        (["--backend", "mpi"], "invalid choice: 'mpi'"),
+        (["--config", "/nonexistent.yaml"], "cannot read --config /nonexistent.yaml"),
+    ],
+)
+def test_bad_command_lines_exit_2_with_one_line(capsys, tmp_path, argv, message):
+    code, out, err = run(capsys, *QUICK, "--out", str(tmp_path / "r"), *argv)
+    assert code == 2
+    assert err.count("\n") == 1 and err.startswith("experiment: error: ")
+    assert message in err and "Traceback" not in err
+    assert not (tmp_path / "r").exists()
+
+
+@pytest.mark.parametrize(
+    "argv,message",
+    [
+        (["--agent", "nope", "--env", "taxi"], "unknown agent 'nope'; valid names:"),
+        (["--agent", "qlearner", "--env", "nope"], "unknown environment 'nope'; valid names:"),
+        (["--env", "taxi"], "--agent is required; one of: random, qlearner"),
+        (["--agent", "texplore", "--env", "taxi", "--model", "oak"], "unknown model 'oak'"),
+        (["--agent", "texplore", "--env", "taxi", "--nmodels", "0"], "nmodels >= 1"),
+        (["--agent", "savedpolicy", "--env", "taxi"], "filename"),
+    ],
+)
+def test_components_reject_bad_names_and_values_with_exit_2(capsys, tmp_path, argv, message):
+    code, out, err = run(capsys, *argv, "--out", str(tmp_path / "r"))
+    assert code == 2 and err.count("\n") == 1 and message in err, err
+
+
+def test_out_must_be_new_or_empty(capsys, tmp_path):
+    (tmp_path / "old.csv").write_text("x")
+    code, _, err = run(capsys, *QUICK, "--out", str(tmp_path))
+    assert code == 2 and "not an empty directory" in err
+
+
+def test_run_prints_each_episode_and_writes_its_files(capsys, tmp_path):
+    code, out, err = run(capsys, *QUICK, "--seed", "3", "--out", str(tmp_path / "r"))
+    assert code == 0, err
+    table = rows(tmp_path / "r" / "seed-3.csv")
+    assert [float(line) for line in out.split()] == [float(r["reward"]) for r in table]
+    assert [r["episode"] for r in table] == ["1", "2", "3", "4", "5"]
+    assert list(table[0]) == ["seed", "episode", "reward", "steps", "wall_seconds", "agent",
+                              "env", "options_hash"]
+    assert {r["seed"] for r in table} == {"3"} and {r["agent"] for r in table} == {"qlearner"}
+    config = json.loads((tmp_path / "r" / "config.json").read_text())
+    assert config["agent_options"] == {"alpha": 0.3, "gamma": 0.99, "epsilon": 0.1,
+                                       "initialvalue": 0.0, "nstates": 0, "bins": ""}
+    assert config["seeds"] == [3] and config["run"]["command"][1:] == [*QUICK, "--seed", "3",
+                                                                      "--out", str(tmp_path / "r")]
+    assert config["run"]["options_hash"] == table[0]["options_hash"]
+    assert config["run"]["versions"]["numpy"]
+    summary = rows(tmp_path / "r" / "summary.csv")
+    assert [float(r["mean"]) for r in summary] == [float(r["reward"]) for r in table]
+
+
+def test_same_seed_same_csv_and_config_json_reruns_it(capsys, tmp_path):
+    def argv(seed, out):
+        return ["--agent", "sarsa", "--env", "fourrooms", "--nepisodes", "4", "--seed",
+                str(seed), "--lambda", "0.5", "--deterministic", "--out", str(tmp_path / out)]
+
+    assert run(capsys, *argv(2, "a"))[0] == 0
+    assert run(capsys, *argv(2, "b"))[0] == 0
+    assert run(capsys, *argv(3, "d"))[0] == 0
+    config = str(tmp_path / "a" / "config.json")
+    assert run(capsys, "--config", config, "--out", str(tmp_path / "c"))[0] == 0
+    first = without_wall(tmp_path / "a" / "seed-2.csv")
+    assert first == without_wall(tmp_path / "b" / "seed-2.csv")
+    assert first == without_wall(tmp_path / "c" / "seed-2.csv")
+    assert without_wall(tmp_path / "d" / "seed-3.csv") != first
+    rerun = json.loads((tmp_path / "c" / "config.json").read_text())
+    assert rerun["env_options"] == {"stochastic": False} and rerun["agent_options"]["lambda"] == 0.5
+
+
+def test_yaml_config_and_flags_override_it(capsys, tmp_path):
+    config = tmp_path / "c.yaml"
+    config.write_text("agent: qlearner\nenv: stocks\nnepisodes: 7\nalpha: 0.5\n"
+                      "stochastic: false\nseeds: [4]\nnsectors: 2\n")
+    code, out, err = run(capsys, "--config", str(config), "--alpha", "0.25",
+                         "--out", str(tmp_path / "r"))
+    assert code == 0, err
+    saved = json.loads((tmp_path / "r" / "config.json").read_text())
+    assert saved["agent_options"]["alpha"] == 0.25 and saved["nepisodes"] == 7
+    assert saved["env_options"] == {"nsectors": 2, "nstocks": 3, "stochastic": False}
+    assert len(rows(tmp_path / "r" / "seed-4.csv")) == 7
+
+
+@pytest.mark.parametrize(
+    "text,message",
+    [
+        ("agent: qlearner\nenv: taxi\ncolour: red\n", "unknown key 'colour'"),
+        ("agent: qlearner\nenv: taxi\nstochastic: maybe\n", "must be true or false"),
+        ("agent: qlearner\nenv: taxi\nalpha: [1, 2]\n", "invalid float value"),
+        ("- qlearner\n", "must be a mapping"),
+    ],
+)
+def test_bad_yaml_config_exits_2(capsys, tmp_path, text, message):
+    config = tmp_path / "c.yaml"
+    config.write_text(text)
+    code, _, err = run(capsys, "--config", str(config), "--out", str(tmp_path / "r"))
+    assert code == 2 and message in err and err.count("\n") == 1, err
+
+
+def test_help_explains_every_flag(capsys):
+    with pytest.raises(SystemExit) as info:
+        main(["--help"])
+    assert info.value.code == 0
+    text = capsys.readouterr().out
+    for flag in ("--rollouts N", "--abstrans", "--v X, --b X", "--seeds LIST", "texplore",
+                 "fuelworld", "agent seed = seed + 1"):
+        assert flag in text
+
+
+def test_non_episodic_domain_runs_steps(capsys, tmp_path):
+    code, out, err = run(capsys, "--agent", "qlearner", "--env", "lightworld", "--nepisodes",
+                         "30", "--out", str(tmp_path / "r"))
+    assert code == 0, err
+    table = rows(tmp_path / "r" / "seed-1.csv")
+    assert len(table) == 30 and {r["steps"] for r in table} == {"1"}
+    assert len(out.split()) == 30 and {float(r["reward"]) for r in table} <= {0.0, 10.0}
+
+
+def test_plot_is_a_png(capsys, tmp_path):
+    code, _, err = run(capsys, *QUICK, "--plot", "--out", str(tmp_path / "r"))
+    data = (tmp_path / "r" / "learning_curve.png").read_bytes()
+    assert code == 0 and data.startswith(b"\x89PNG\r\n\x1a\n") and len(data) > 5000, err

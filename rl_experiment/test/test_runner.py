@@ -1,0 +1,150 @@
+import numpy as np
+import pytest
+
+from rl_agent.registry import make_agent
+from rl_common import Agent, EnvDescription, Environment
+from rl_env.registry import make
+from rl_experiment import resolve, runner, trial
+from rl_experiment.runner import episodes, in_episodes, steps
+
+
+class Corridor(Environment):
+    """Cells 0..length; action 1 moves right, 0 stays; reward -1 per step; ends at the end."""
+
+    def __init__(self, length, episodic=True):
+        super().__init__(EnvDescription(2, [0.0], [float(length)], 0.0, 1.0, episodic, False))
+        self.length, self.pos = length, 0
+
+    def sensation(self):
+        return np.array([float(self.pos)])
+
+    def _apply(self, action):
+        self.pos += action
+        return -1.0
+
+    def terminal(self):
+        return self.episodic and self.pos >= self.length
+
+    def reset(self):
+        self.pos = 0
+
+
+class Recorder(Agent):
+    """Always takes ``action``; records every call; may raise at a given call."""
+
+    def __init__(self, action=1, fail_at=None, error=KeyboardInterrupt):
+        self.action, self.calls, self.closed = action, [], False
+        self.fail_at, self.error = fail_at, error
+
+    def _record(self, *call):
+        self.calls.append(call)
+        if len(self.calls) == self.fail_at:
+            raise self.error
+
+    def first_action(self, state):
+        self._record("first", state.tolist())
+        return self.action
+
+    def next_action(self, reward, state):
+        self._record("next", reward, state.tolist())
+        return self.action
+
+    def last_action(self, reward):
+        self._record("last", reward)
+
+    def seed_with(self, experiences):
+        self._record("seed", len(experiences))
+
+    def close(self):
+        self.closed = True
+
+
+def test_episode_ends_at_terminal_with_last_action():
+    agent = Recorder()
+    (episode,) = episodes(Corridor(3), agent, 1, max_steps=10)
+    assert (episode.episode, episode.reward, episode.steps) == (1, -3.0, 3)
+    assert agent.calls == [("first", [0.0]), ("next", -1.0, [1.0]), ("next", -1.0, [2.0]),
+                           ("last", -1.0)]
+
+
+def test_episode_at_the_cap_learns_the_last_reward_then_restarts():
+    agent = Recorder(action=0)
+    result = list(episodes(Corridor(3), agent, 2, max_steps=4))
+    assert [(e.episode, e.reward, e.steps) for e in result] == [(1, -4.0, 4), (2, -4.0, 4)]
+    assert [c[0] for c in agent.calls] == ["first"] + ["next"] * 4 + ["first"] + ["next"] * 4
+    assert all(e.seconds >= 0 for e in result)
+
+
+def test_steps_are_one_step_episodes_of_one_endless_run():
+    agent = Recorder()
+    result = list(steps(Corridor(100, episodic=False), agent, 5))
+    assert [(e.episode, e.reward, e.steps) for e in result] == [(n, -1.0, 1) for n in range(1, 6)]
+    assert [c[0] for c in agent.calls] == ["first"] + ["next"] * 4
+
+
+@pytest.mark.parametrize(
+    "name,expected",
+    [("taxi", True), ("fuelworld", True), ("car2to7", True), ("carrandom", True),
+     ("stocks", False), ("lightworld", False)],
+)
+def test_which_domains_run_in_episodes(name, expected):
+    assert in_episodes(make(name)) is expected
+
+
+def fake_build(agent, env):
+    return lambda config, seed: (env, agent)
+
+
+@pytest.mark.parametrize("error", [KeyboardInterrupt, RuntimeError])
+def test_trial_closes_the_agent_when_interrupted_or_failing(monkeypatch, error):
+    agent = Recorder(fail_at=6, error=error)
+    monkeypatch.setattr(runner, "build", fake_build(agent, Corridor(3)))
+    run = trial(resolve("qlearner", "taxi", {}, nepisodes=5), 1)
+    with pytest.raises(error):
+        list(run)
+    assert agent.closed
+
+
+def test_trial_closes_the_agent_when_the_caller_stops(monkeypatch):
+    agent = Recorder()
+    monkeypatch.setattr(runner, "build", fake_build(agent, Corridor(3)))
+    run = trial(resolve("qlearner", "taxi", {}, nepisodes=5), 1)
+    next(run)
+    assert not agent.closed
+    run.close()
+    assert agent.closed
+
+
+def test_seed_experiences_go_to_the_agent_once_before_the_first_episode(monkeypatch):
+    agent = Recorder()
+    env = make("fuelworld", seed=1)
+    monkeypatch.setattr(runner, "build", fake_build(agent, env))
+    list(trial(resolve("qlearner", "fuelworld", {}, nepisodes=2), 1))
+    assert [c for c in agent.calls if c[0] == "seed"] == [("seed", 4)]
+    assert agent.calls[0] == ("seed", 4) and agent.closed
+
+
+def test_car_tasks_run_in_episodes_of_100_steps():
+    result = list(trial(resolve("qlearner", "car2to7", {}, nepisodes=3), 1))
+    assert [e.steps for e in result] == [100, 100, 100]
+
+
+def test_stocks_runs_nepisodes_steps():
+    result = list(trial(resolve("sarsa", "stocks", {"nsectors": 2}, nepisodes=25), 4))
+    assert len(result) == 25 and {e.steps for e in result} == {1}
+    assert all(abs(e.reward) <= 6 for e in result)
+
+
+def test_seeding_rule_env_seed_and_agent_seed_plus_one():
+    env = make("taxi", seed=5)
+    agent = make_agent("qlearner", env.description, seed=6)
+    expected = [e[1:3] for e in episodes(env, agent, 5, 1000)]
+    assert [e[1:3] for e in trial(resolve("qlearner", "taxi", {}, nepisodes=5), 5)] == expected
+
+
+def test_prints_reports_every_call(capsys):
+    list(trial(resolve("qlearner", "fuelworld", {}, nepisodes=1, prints=True), 1))
+    err = capsys.readouterr().err.splitlines()
+    assert err[0] == "seeded with 4 experiences"
+    assert err[1].startswith("first state [") and "-> action" in err[1]
+    assert all(line.startswith("reward ") for line in err[2:])
