@@ -135,7 +135,7 @@ def test_rollout_cap_and_time_budget_respected():
 
 
 def test_history_nodes_hold_past_actions():
-    uct = UCT(2, gamma=GAMMA, max_time=None, max_rollouts=200, history=2, seed=0)
+    uct = UCT(2, gamma=GAMMA, max_time=None, max_rollouts=200, history=2, delayed=True, seed=0)
     uct.set_model(Chain())
     uct.best_action(np.array([0.0]), history=[1])
     nodes = {tuple(n) for n in uct.nodes}
@@ -144,6 +144,22 @@ def test_history_nodes_hold_past_actions():
     assert {(0.0, -1.0, 1.0), (1.0, 1.0, 1.0), (2.0, 1.0, 0.0)} <= nodes
     assert uct.q_values(np.array([2.0]), history=[1, 0]) is not None
     assert uct.q_values(np.array([0.0]), history=[]) is None
+
+
+def test_plain_uct_asks_with_the_history_but_shares_values():
+    class Recording(Chain):
+        def query(self, state, action, history=()):
+            self.asked = getattr(self, "asked", set()) | {(int(state[0]), tuple(history))}
+            return super().query(state, action, history)
+
+    model = Recording()
+    uct = UCT(2, gamma=GAMMA, max_time=None, max_rollouts=200, history=2, seed=0)
+    uct.set_model(model)
+    uct.best_action(np.array([0.0]), history=[1])
+    assert {tuple(n) for n in uct.nodes} == {(0.0,), (1.0,), (2.0,), (3.0,)}
+    # the model is asked with each path's own last two actions
+    assert {(0, (1,)), (1, (1, 1)), (2, (1, 0)), (2, (1, 1))} <= model.asked
+    assert uct.q_values(np.array([2.0]), [0, 0]) == pytest.approx(uct.q_values(np.array([2.0])))
 
 
 class Drift(Model):

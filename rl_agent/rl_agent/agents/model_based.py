@@ -39,7 +39,7 @@ PLANNER_NAMES = {
     "vi": "vi", "valueiteration": "vi",
     "pi": "pi", "policyiteration": "pi",
     "sweeping": "sweeping", "prioritizedsweeping": "sweeping",
-    "uct": "uct", "delayeduct": "uct",
+    "uct": "uct", "delayeduct": "delayeduct",
     "mbs": "mbs",
 }
 
@@ -100,16 +100,17 @@ class ModelBasedAgent(Agent):
         description: the environment's description.
         model: ``c45tree`` (alias ``tree``, ``texplore``), ``m5tree``, ``stump``,
             ``linearsplits`` (factored forests) or ``tabular`` (alias ``rmax``: R-MAX counts).
-        planner: ``uct`` (alias ``delayeduct``: with a history its search nodes are state
-            plus history), ``vi``/``valueiteration``, ``pi``/``policyiteration``,
+        planner: ``uct``, ``delayeduct`` (UCT whose search nodes are the state plus the
+            history), ``vi``/``valueiteration``, ``pi``/``policyiteration``,
             ``sweeping``/``prioritizedsweeping``, or ``mbs`` (model-based simulation of a
             known action delay of ``history`` steps, planning with value iteration).
         explore: exploration, one of :data:`rl_agent.models.exploration.MODES`.
         combo: how forests combine their trees: average, best, weighted, separate.
         nmodels: trees per forest.
         reltrans: predict feature changes (relative transitions) instead of next values.
-        history: number of past actions in the model's inputs and UCT's nodes (delays);
-            with ``mbs``, the known delay k instead (the model then takes no history).
+        history: number of past actions in the model's inputs (delays), and in the
+            search nodes of ``delayeduct``; with ``mbs``, the known delay k instead (the
+            model then takes no history).
         nstates: bins per feature for planning on continuous states (0: plan on exact
             states).
         bins: bins for each feature, comma-separated (``"12,120,4,10"``), instead of one
@@ -170,9 +171,9 @@ class ModelBasedAgent(Agent):
             raise ValueError("the mbs planner needs the known delay as history (>= 1)")
         if learner == "rmax" and history and planner_kind != "mbs":
             raise ValueError("the tabular (R-MAX) model does not take a history: use a tree")
-        if history and planner_kind not in ("uct", "mbs"):
-            raise ValueError("a history (delayed domains) needs the uct or mbs planner")
-        if history and planner_kind == "uct" and explore not in ("greedy", "epsilongreedy"):
+        if history and planner_kind not in ("uct", "delayeduct", "mbs"):
+            raise ValueError("a history (delayed domains) needs the uct, delayeduct or mbs planner")
+        if history and planner_kind != "mbs" and explore not in ("greedy", "epsilongreedy"):
             raise ValueError(f"explore {explore!r} does not take a history yet: use greedy")
         self.description = description
         self.options: dict[str, Any] = {
@@ -188,7 +189,7 @@ class ModelBasedAgent(Agent):
         self.num_actions = description.num_actions
         self.explore = explore
         self.epsilon = epsilon
-        #: actions in the model's inputs and UCT's nodes (0 with MBS, whose delay is k).
+        #: past actions in the model's inputs (0 with MBS, whose delay is k).
         self.history_length = 0 if planner_kind == "mbs" else history
         self.model: Model
         self.planner: Planner
@@ -228,7 +229,7 @@ class ModelBasedAgent(Agent):
             )
         discretizer = make_discretizer(d.min_state, d.max_state, o["nstates"], o["bins"])
         planner: Planner
-        if self._planner_kind == "uct":
+        if self._planner_kind in ("uct", "delayeduct"):
             planner = UCT(
                 d.num_actions,
                 gamma=gamma,
@@ -238,6 +239,7 @@ class ModelBasedAgent(Agent):
                 max_time=None if o["rollouts"] else 1.0 / o["actrate"],
                 discretizer=discretizer,
                 history=self.history_length,
+                delayed=self._planner_kind == "delayeduct",
                 seed=self.rng,
             )
         else:

@@ -1,8 +1,11 @@
 """UCT with eligibility traces (the release's ETUCT planner).
 
 Every search node (a discretised state, plus the last k actions in the delayed variant)
-holds a Q value, a visit count and a count per action. A rollout descends from the root
-choosing ``argmax_a Q(s, a) + c sqrt(ln N(s) / n(s, a))`` with
+holds a Q value, a visit count and a count per action. With a history of k actions but
+states as nodes (the release's plain UCT, as TEXPLORE ran on the car), the model is still
+asked with the rollout's last k actions and its predictions are cached per state, history
+and action, while the values are shared by every history of a state. A rollout descends
+from the root choosing ``argmax_a Q(s, a) + c sqrt(ln N(s) / n(s, a))`` with
 ``c = 2 max(reward_range, 1) / (1 - gamma)``, samples each successor from the model's
 prediction for (node, action), and on the way back updates ``Q(s, a)`` with learning rate
 ``10 / (n(s, a) + 10)`` -- only at the first occurrence of ``s`` in the path -- passing up
@@ -13,11 +16,13 @@ tracks the true state: the model is asked at the nearest grid point, the predict
 added to the true state, and a next state outside the feature bounds leaves the state as
 it was.
 
-The rollouts run in one compiled function (:func:`_search`) over flat arrays: an
-open-addressing hash table maps node keys to rows of the Q and count arrays, and each row
-caches its predictions. For a :class:`FactoredModel` the compiled code asks the packed
-forests itself; for any other model it pauses when it lacks a prediction, Python asks the
-model, and the search resumes where it stopped (so the algorithm lives in one place).
+The rollouts run in one compiled function (:func:`_search`) over flat arrays: one
+open-addressing hash table maps value keys (the node's state, plus its history when
+delayed) to rows of the Q and count arrays, another maps prediction keys (state and
+history) to rows of cached predictions. For a :class:`FactoredModel` the compiled code
+asks the packed forests itself; for any other model it pauses when it lacks a prediction,
+Python asks the model, and the search resumes where it stopped (so the algorithm lives in
+one place).
 """
 
 from __future__ import annotations
@@ -43,8 +48,9 @@ TIE = 1e-4
 _DONE, _GROW, _NEED = 0, 1, 2
 # Slots of the search context ``ctx`` (kept between calls, so that a paused rollout
 # resumes where it stopped).
-_ACTIVE, _DEPTH, _ROW, _ROLLOUTS, _ROWS, _POOL, _NEED_ROW, _NEED_ACT, _NEED_POOL = range(9)
-_CTX_SIZE = 9
+(_ACTIVE, _DEPTH, _ROW, _ROLLOUTS, _ROWS, _POOL, _NEED_ROW, _NEED_ACT, _NEED_POOL, _VROW,
+ _VROWS) = range(11)
+_CTX_SIZE = 11
 #: Stands in for the packed model when the model is asked from Python (same compiled types).
 _EMPTY_PACK = PackedModel(np.zeros(1, dtype=np.int64), np.zeros(1))
 
@@ -100,8 +106,11 @@ def _rehash(keys, n_rows, size):
 
 
 @numba.njit(nogil=True, cache=True)
-def _row_of(key, keys, table, q, visits, acts, pred_off, ctx, rng):
-    """Return the row of ``key``, adding a fresh node if it is new (room is checked before)."""
+def _row_of(key, keys, table, pred_off, ctx):
+    """Return the prediction row of ``key``, adding an empty one if it is new.
+
+    Room is checked before.
+    """
     found = _find(keys, table, key)
     if found >= 0:
         return found
@@ -109,10 +118,23 @@ def _row_of(key, keys, table, q, visits, acts, pred_off, ctx, rng):
     ctx[_ROWS] += 1
     table[-1 - found] = row
     keys[row, :] = key
+    pred_off[row, :] = -1
+    return row
+
+
+@numba.njit(nogil=True, cache=True)
+def _vrow_of(key, vkeys, vtable, q, visits, acts, ctx, rng):
+    """Return the value row of ``key``, adding a fresh node if it is new (room checked before)."""
+    found = _find(vkeys, vtable, key)
+    if found >= 0:
+        return found
+    row = ctx[_VROWS]
+    ctx[_VROWS] += 1
+    vtable[-1 - found] = row
+    vkeys[row, :] = key
     for a in range(q.shape[1]):
         q[row, a] = 0.01 * _uniform(rng)
         acts[row, a] = 1
-        pred_off[row, a] = -1
     visits[row] = 1
     return row
 
@@ -167,8 +189,9 @@ def _backup(path_row, path_act, path_r, path_lr, last, value, terminal, q, visit
 
 @numba.njit(nogil=True, cache=True)
 def _search(P, use_packed, target, root_x, root_h, cfg, lo, width, bins, hi_bound, lo_bound,  # noqa: N803, PLR0913
-            keys, table, q, visits, acts, onpath, pred_off, pred_len, pred_r, pred_t,
-            pool_s, pool_p, ctx, path_row, path_act, path_r, path_lr, cur_x, cur_h, rng):
+            keys, table, vkeys, vtable, q, visits, acts, onpath, pred_off, pred_len, pred_r,
+            pred_t, pool_s, pool_p, ctx, path_row, path_act, path_r, path_lr, cur_x, cur_h,
+            rng):
     """Run rollouts until ``ctx[_ROLLOUTS]`` reaches ``target``; return why it stopped.
 
     ``cfg`` is ``[gamma, lambda, c, max_depth, track, bounded]``. Returns ``_DONE``,
@@ -182,6 +205,8 @@ def _search(P, use_packed, target, root_x, root_h, cfg, lo, width, bins, hi_boun
     k = root_h.size
     n_act = q.shape[1]
     cap = keys.shape[0]
+    vcap = vkeys.shape[0]
+    n_value = vkeys.shape[1]
     key = np.empty(n_feat + k)
     nxt = np.empty(n_feat)
     n_in = n_feat + (k + 1) * n_act
@@ -190,28 +215,29 @@ def _search(P, use_packed, target, root_x, root_h, cfg, lo, width, bins, hi_boun
         if ctx[_ACTIVE] == 0:
             if ctx[_ROLLOUTS] >= target:
                 return _DONE
-            if ctx[_ROWS] >= cap:
+            if ctx[_ROWS] >= cap or ctx[_VROWS] >= vcap:
                 return _GROW
             cur_x[:] = root_x
             cur_h[:] = root_h
             _make_key(cur_x, cur_h, lo, width, bins, key)
-            ctx[_ROW] = _row_of(key, keys, table, q, visits, acts, pred_off, ctx, rng)
+            ctx[_ROW] = _row_of(key, keys, table, pred_off, ctx)
+            ctx[_VROW] = _vrow_of(key[:n_value], vkeys, vtable, q, visits, acts, ctx, rng)
             ctx[_DEPTH] = 0
             ctx[_ACTIVE] = 1
-        row, depth = ctx[_ROW], ctx[_DEPTH]
+        row, vrow, depth = ctx[_ROW], ctx[_VROW], ctx[_DEPTH]
         if depth > max_depth:
-            _backup(path_row, path_act, path_r, path_lr, depth - 1, q[row].max(), False,
+            _backup(path_row, path_act, path_r, path_lr, depth - 1, q[vrow].max(), False,
                     q, visits, acts, onpath, gamma, lam)
             ctx[_ACTIVE] = 0
             ctx[_ROLLOUTS] += 1
             continue
-        if ctx[_ROWS] >= cap:
+        if ctx[_ROWS] >= cap or ctx[_VROWS] >= vcap:
             return _GROW
-        log_n = np.log(visits[row])
+        log_n = np.log(visits[vrow])
         a = 0
         best = -np.inf
         for b in range(n_act):
-            value = q[row, b] + c * np.sqrt(log_n / acts[row, b])
+            value = q[vrow, b] + c * np.sqrt(log_n / acts[vrow, b])
             if value > best:
                 best, a = value, b
         if pred_off[row, a] < 0:
@@ -235,9 +261,9 @@ def _search(P, use_packed, target, root_x, root_h, cfg, lo, width, bins, hi_boun
             pred_off[row, a], pred_len[row, a] = start, probs.size
             pred_r[row, a], pred_t[row, a] = reward, terminal
             ctx[_POOL] = start + probs.size
-        path_row[depth], path_act[depth] = row, a
+        path_row[depth], path_act[depth] = vrow, a
         path_r[depth] = pred_r[row, a]
-        path_lr[depth] = 10.0 / (acts[row, a] + 10.0)
+        path_lr[depth] = 10.0 / (acts[vrow, a] + 10.0)
         if _uniform(rng) < pred_t[row, a]:
             _backup(path_row, path_act, path_r, path_lr, depth, 0.0, True,
                     q, visits, acts, onpath, gamma, lam)
@@ -263,12 +289,13 @@ def _search(P, use_packed, target, root_x, root_h, cfg, lo, width, bins, hi_boun
                 cur_x[:] = nxt
         else:
             cur_x[:] = pool_s[pick]
-        onpath[row] += 1
+        onpath[vrow] += 1
         if k > 0:
             cur_h[: k - 1] = cur_h[1:].copy()
             cur_h[k - 1] = a
         _make_key(cur_x, cur_h, lo, width, bins, key)
-        ctx[_ROW] = _row_of(key, keys, table, q, visits, acts, pred_off, ctx, rng)
+        ctx[_ROW] = _row_of(key, keys, table, pred_off, ctx)
+        ctx[_VROW] = _vrow_of(key[:n_value], vkeys, vtable, q, visits, acts, ctx, rng)
         ctx[_DEPTH] = depth + 1
 
 
@@ -285,9 +312,12 @@ class UCT(Planner):
         max_time: seconds per call of :meth:`best_action` at most (None: no time limit,
             only ``max_rollouts``, for reproducible runs).
         discretizer: bins of continuous features (None: states are used as they are).
-        history: k, the number of past actions in each search node (delayed domains);
-            with k > 0 the model is asked ``query(state, action, history)``, as a
-            :class:`FactoredModel` with the same k answers.
+        history: k, the number of past actions the model is asked with (delayed
+            domains): ``query(state, action, history)``, as a :class:`FactoredModel` with
+            the same k answers.
+        delayed: put the k past actions in the search nodes too (the release's
+            ``delayeduct``); otherwise a node is a state, its values shared by every
+            history (the release's ``uct``).
         seed: seed of the planner's random stream.
 
     Raises:
@@ -306,6 +336,7 @@ class UCT(Planner):
         max_time: float | None = 0.1,
         discretizer: Discretizer | None = None,
         history: int = 0,
+        delayed: bool = False,
         seed: SeedLike = None,
     ) -> None:
         if num_actions < 1:
@@ -327,6 +358,7 @@ class UCT(Planner):
         self.max_time = max_time
         self.discretizer = discretizer
         self.history = int(history)
+        self.delayed = bool(delayed)
         self.rng = make_rng(seed)
         self._rng_state = self.rng.integers(1, 2**63, size=1, dtype=np.uint64)
         self.model: Model | None = None
@@ -344,7 +376,7 @@ class UCT(Planner):
         self._drop_predictions()
         if self._n_features < 0:
             return
-        rows = self._ctx[_ROWS]
+        rows = self._ctx[_VROWS]
         np.minimum(self._visits[:rows], MIN_VISITS * self.num_actions,
                    out=self._visits[:rows])
         np.minimum(self._acts[:rows], MIN_VISITS, out=self._acts[:rows])
@@ -407,10 +439,10 @@ class UCT(Planner):
 
     @property
     def nodes(self) -> np.ndarray:
-        """Return every node's key (discretised state, then the k past actions; -1: none)."""
+        """Return every node's key: the discretised state, then (delayed) k past actions."""
         if self._n_features < 0:
             return np.zeros((0, 0))
-        return self._keys[: self._ctx[_ROWS]].copy()
+        return self._vkeys[: self._ctx[_VROWS]].copy()
 
     def _root(self, state: np.ndarray, history: Sequence[int]) -> tuple[np.ndarray, np.ndarray]:
         x = np.asarray(state, dtype=np.float64).ravel().copy()
@@ -432,7 +464,7 @@ class UCT(Planner):
         x, h = self._root(state, history)
         key = np.empty(x.size + h.size)
         _make_key(x, h, self._lo, self._width, self._bins, key)
-        return int(max(_find(self._keys, self._table, key), -1))
+        return int(max(_find(self._vkeys, self._vtable, key[: self._vkeys.shape[1]]), -1))
 
     def _allocate(self, n_features: int, cap: int = 1024) -> None:
         self._n_features = n_features
@@ -453,6 +485,8 @@ class UCT(Planner):
         n_act = self.num_actions
         self._keys = np.zeros((cap, n_features + self.history))
         self._table = np.full(2 * cap, -1, dtype=np.int64)
+        self._vkeys = np.zeros((cap, n_features + (self.history if self.delayed else 0)))
+        self._vtable = np.full(2 * cap, -1, dtype=np.int64)
         self._q = np.zeros((cap, n_act))
         self._visits = np.zeros(cap, dtype=np.int64)
         self._acts = np.zeros((cap, n_act), dtype=np.int64)
@@ -473,23 +507,27 @@ class UCT(Planner):
         self._cur_h = np.zeros(self.history)
 
     def _grow_rows(self) -> None:
-        cap = self._keys.shape[0]
+        """Double the prediction rows, the value rows or both, whichever are full."""
 
         def grown(a: np.ndarray, fill: float) -> np.ndarray:
-            out = np.full((2 * cap, *a.shape[1:]), fill, dtype=a.dtype)
-            out[:cap] = a
+            out = np.full((2 * a.shape[0], *a.shape[1:]), fill, dtype=a.dtype)
+            out[: a.shape[0]] = a
             return out
 
-        self._keys = grown(self._keys, 0.0)
-        self._q = grown(self._q, 0.0)
-        self._visits = grown(self._visits, 0)
-        self._acts = grown(self._acts, 0)
-        self._onpath = grown(self._onpath, 0)
-        self._pred_off = grown(self._pred_off, -1)
-        self._pred_len = grown(self._pred_len, 0)
-        self._pred_r = grown(self._pred_r, 0.0)
-        self._pred_t = grown(self._pred_t, 0.0)
-        self._table = _rehash(self._keys, self._ctx[_ROWS], 4 * cap)
+        if self._ctx[_ROWS] >= self._keys.shape[0]:
+            self._keys = grown(self._keys, 0.0)
+            self._pred_off = grown(self._pred_off, -1)
+            self._pred_len = grown(self._pred_len, 0)
+            self._pred_r = grown(self._pred_r, 0.0)
+            self._pred_t = grown(self._pred_t, 0.0)
+            self._table = _rehash(self._keys, self._ctx[_ROWS], 2 * self._keys.shape[0])
+        if self._ctx[_VROWS] >= self._vkeys.shape[0]:
+            self._vkeys = grown(self._vkeys, 0.0)
+            self._q = grown(self._q, 0.0)
+            self._visits = grown(self._visits, 0)
+            self._acts = grown(self._acts, 0)
+            self._onpath = grown(self._onpath, 0)
+            self._vtable = _rehash(self._vkeys, self._ctx[_VROWS], 2 * self._vkeys.shape[0])
 
     def _grow_pool(self, needed: int) -> None:
         size = self._pool_p.size
@@ -530,9 +568,9 @@ class UCT(Planner):
         while True:
             status = _search(
                 packed, use_packed, target, root_x, root_h, self._cfg, self._lo, self._width,
-                self._bins, hi_bound, lo_bound, self._keys, self._table, self._q,
-                self._visits, self._acts, self._onpath, self._pred_off, self._pred_len,
-                self._pred_r, self._pred_t, self._pool_s, self._pool_p, self._ctx,
+                self._bins, hi_bound, lo_bound, self._keys, self._table, self._vkeys,
+                self._vtable, self._q, self._visits, self._acts, self._onpath, self._pred_off,
+                self._pred_len, self._pred_r, self._pred_t, self._pool_s, self._pool_p, self._ctx,
                 self._path_row, self._path_act, self._path_r, self._path_lr, self._cur_x,
                 self._cur_h, self._rng_state,
             )
@@ -540,7 +578,8 @@ class UCT(Planner):
                 return
             if status == _NEED:
                 self._ask_model(int(self._ctx[_NEED_ROW]), int(self._ctx[_NEED_ACT]))
-            elif self._ctx[_ROWS] >= self._keys.shape[0]:
+            elif (self._ctx[_ROWS] >= self._keys.shape[0]
+                  or self._ctx[_VROWS] >= self._vkeys.shape[0]):
                 self._grow_rows()
             else:
                 self._grow_pool(int(self._ctx[_NEED_POOL]))
