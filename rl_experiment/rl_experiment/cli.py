@@ -25,7 +25,6 @@ from rl_agent.registry import AGENTS
 from rl_env.registry import ENVIRONMENTS, make
 from rl_experiment.catalog import ALIASES, Option, options
 from rl_experiment.config import SEEDING, ExperimentConfig, parse_seeds, resolve
-from rl_experiment.plot import plot_curve
 from rl_experiment.progress import Progress
 from rl_experiment.results import (
     read_rewards,
@@ -267,6 +266,8 @@ def execute(launch: Launch, argv: Sequence[str]) -> None:
         for i, (mean, half) in enumerate(zip(summary.mean, summary.ci95, strict=True)):
             print(f"{i + 1:7d} {mean:12.4f} {half:10.4f}")
     if launch.plot:
+        from rl_experiment.plot import plot_curve  # matplotlib only when plotting
+
         xlabel = "episode" if episodic else "step"
         plot_curve(out / "learning_curve.png", summary, f"{config.agent} on {config.env}", xlabel)
 

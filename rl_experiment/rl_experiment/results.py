@@ -21,7 +21,6 @@ from types import TracebackType
 from typing import Any
 
 import numpy as np
-from scipy import stats
 
 from rl_experiment.config import ExperimentConfig
 from rl_experiment.runner import Episode
@@ -124,6 +123,8 @@ def summarize(rewards: list[np.ndarray]) -> Summary:
     n = len(rewards)
     if n == 1:
         return Summary(1, table[0], np.full(length, np.nan))
+    from scipy import stats  # here: importing it costs the command's start-up a second
+
     half = stats.t.ppf(0.975, n - 1) * table.std(axis=0, ddof=1) / np.sqrt(n)
     return Summary(n, table.mean(axis=0), half)
 

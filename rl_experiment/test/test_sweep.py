@@ -4,6 +4,7 @@ import pytest
 import ray
 
 from rl_experiment import resolve
+from rl_experiment.cli import main
 from rl_experiment.progress import Progress
 from rl_experiment.results import run_path
 from rl_experiment.sweep import TrialError, run_local, run_ray, run_trial
@@ -43,19 +44,30 @@ def test_a_failing_trial_is_reported_with_its_traceback(tmp_path):
         run_local(config, tmp_path, 2, Progress(2))
 
 
-def test_ray_backend_writes_what_sequential_runs_write(config, sequential, tmp_path):
+@pytest.fixture(scope="module")
+def local_ray():
     ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
-    try:
-        assert ray.is_initialized()
-        progress = Progress(24)
-        run_ray(config, tmp_path, 2, progress)
-        assert progress.done == 24
-        with pytest.raises(TrialError, match="seed 1 failed"):
-            bad = resolve("savedpolicy", "taxi", {"filename": str(tmp_path / "x.npz")})
-            (tmp_path / "bad").mkdir()
-            run_ray(bad, tmp_path / "bad", 2, Progress(1))
-        assert ray.is_initialized()  # run_ray leaves an instance it did not start running
-    finally:
-        ray.shutdown()
+    yield
+    ray.shutdown()
+
+
+def test_ray_backend_writes_what_sequential_runs_write(config, sequential, tmp_path, local_ray):
+    progress = Progress(24)
+    run_ray(config, tmp_path, 2, progress)
+    assert progress.done == 24
     for seed in config.seeds:
         assert without_wall(run_path(tmp_path, seed)) == sequential[seed]
+    bad = resolve("savedpolicy", "taxi", {"filename": str(tmp_path / "x.npz")})
+    (tmp_path / "bad").mkdir()
+    with pytest.raises(TrialError, match="seed 1 failed"):
+        run_ray(bad, tmp_path / "bad", 2, Progress(1))
+    assert ray.is_initialized()  # run_ray leaves an instance it did not start running
+
+
+def test_command_with_ray_backend(config, sequential, tmp_path, local_ray, capsys):
+    argv = ["--agent", "qlearner", "--env", "taxi", "--alpha", "0.2", "--nepisodes", "8",
+            "--seeds", "1,3", "--backend", "ray", "--out", str(tmp_path)]
+    assert main(argv) == 0
+    for seed in (1, 3):
+        assert without_wall(run_path(tmp_path, seed)) == sequential[seed]
+    assert len(capsys.readouterr().out.splitlines()) == 9
