@@ -84,28 +84,31 @@ def test_presets_and_overrides():
 
 
 @pytest.fixture(scope="module")
-def saved_qtable(tmp_path_factory):
-    path = tmp_path_factory.mktemp("policy") / "taxi_q.npz"
-    env = make("taxi", seed=0)
-    agent = make_agent("qlearner", env.description, seed=0)
-    run_episodes(agent, env, 3, cap=50)
-    agent.save(path)
-    return str(path)
+def saved_qtables(tmp_path_factory):
+    """A Q table per domain, saved by a few steps of (discretised) Q-learning."""
+    folder = tmp_path_factory.mktemp("policy")
+    paths = {}
+    for name in ENVIRONMENTS:
+        env = make(name, seed=0)
+        grid = {"nstates": 5} if name in CONTINUOUS else {}
+        agent = make_agent("qlearner", env.description, seed=0, **grid)
+        run_episodes(agent, env, 1, cap=20)
+        paths[name] = str(folder / f"{name}_q.npz")
+        agent.save(paths[name])
+    return paths
 
 
 @pytest.mark.parametrize("env_name", sorted(ENVIRONMENTS))
 @pytest.mark.parametrize("agent_name", sorted(AGENTS))
-def test_every_agent_runs_on_every_domain(agent_name, env_name, saved_qtable):
+def test_every_agent_runs_on_every_domain(agent_name, env_name, saved_qtables):
     env = make(env_name, seed=1)
     options = {}
     if AGENTS[agent_name].cls is ModelBasedAgent:
         options["rollouts"] = 10
-        if env_name in CONTINUOUS:
-            options["nstates"] = 5
+    if env_name in CONTINUOUS and agent_name != "random":
+        options["nstates"] = 5
     if agent_name == "savedpolicy":
-        if env_name != "taxi":
-            pytest.skip("the saved Q table is Taxi's")
-        options["filename"] = saved_qtable
+        options["filename"] = saved_qtables[env_name]
     if agent_name == "dyna":
         options["k"] = 20
     agent = make_agent(agent_name, env.description, seed=2, **options)
