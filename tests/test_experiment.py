@@ -2,6 +2,7 @@
 
 import csv
 import json
+import re
 import signal
 import subprocess
 import time
@@ -129,3 +130,12 @@ def test_non_episodic_domain_prints_every_step(tmp_path):
     assert {r["steps"] for r in table} == {"1"}
     assert json.loads((tmp_path / "r" / "config.json").read_text())["run"]["in_episodes"] is False
 
+
+
+def test_docs_name_every_flag(ws_root):
+    from rl_experiment.cli import build_parser
+
+    page = (ws_root / "docs" / "experiment.md").read_text()
+    flags = {s for action in build_parser()._actions for s in action.option_strings}
+    missing = sorted(f for f in flags - {"-h", "--help"} if not re.search(f"`{f}[` ]", page))
+    assert not missing, f"docs/experiment.md lacks {missing}"

@@ -19,7 +19,7 @@ import cProfile
 import pstats
 import tempfile
 import time
-from collections.abc import Callable
+from dataclasses import replace
 from pathlib import Path
 
 from rl_agent import make_agent
@@ -67,26 +67,20 @@ def runner_csv(config: ExperimentConfig, seed: int) -> int:
     return sum(steps)
 
 
-def best_rate(fn: Callable[[ExperimentConfig, int], int], config: ExperimentConfig,
-              seeds: list[int], repeats: int) -> tuple[float, int]:
-    """Return the best steps/s over ``repeats`` runs of every seed, and the steps per run."""
-    best, steps = 0.0, 0
-    for _ in range(repeats):
-        start = time.perf_counter()
-        steps = sum(fn(config, seed) for seed in seeds)
-        best = max(best, steps / (time.perf_counter() - start))
-    return best, steps
-
-
 def report(title: str, config: ExperimentConfig, seeds: list[int], repeats: int,
            profile: bool) -> None:
     """Print the three rates of one case and the runner's overhead."""
-    runner_loop(config, seeds[0])  # warm-up: imports, numba caches
-    rates = {}
-    for name, fn in (("direct", direct), ("runner loop", runner_loop),
-                     ("runner + CSV", runner_csv)):
-        rates[name], steps = best_rate(fn, config, seeds, repeats)
-        print(f"  {name:13} {rates[name]:12,.0f} steps/s  ({steps} steps)")
+    runner_loop(replace(config, nepisodes=1), seeds[0])  # warm-up: imports, numba caches
+    ways = {"direct": direct, "runner loop": runner_loop, "runner + CSV": runner_csv}
+    rates = dict.fromkeys(ways, 0.0)
+    steps = dict.fromkeys(ways, 0)
+    for _ in range(repeats):  # interleaved, so that a change of load hits every way alike
+        for name, fn in ways.items():
+            start = time.perf_counter()
+            steps[name] = sum(fn(config, seed) for seed in seeds)
+            rates[name] = max(rates[name], steps[name] / (time.perf_counter() - start))
+    for name in ways:
+        print(f"  {name:13} {rates[name]:12,.0f} steps/s  ({steps[name]} steps)")
     for name in ("runner loop", "runner + CSV"):
         overhead = rates["direct"] / rates[name] - 1
         extra = 1e6 * (1 / rates[name] - 1 / rates["direct"])
