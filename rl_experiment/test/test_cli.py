@@ -56,6 +56,8 @@ def test_bad_command_lines_exit_2_with_one_line(capsys, tmp_path, argv, message)
         (["--agent", "texplore", "--env", "taxi", "--model", "oak"], "unknown model 'oak'"),
         (["--agent", "texplore", "--env", "taxi", "--nmodels", "0"], "nmodels >= 1"),
         (["--agent", "savedpolicy", "--env", "taxi"], "filename"),
+        (["--agent", "qlearner", "--env", "taxi", "--gamma", "5"], "gamma must be in [0, 1]"),
+        (["--agent", "qlearner", "--env", "stocks", "--nsectors", "0"], "must be >= 1"),
     ],
 )
 def test_components_reject_bad_names_and_values_with_exit_2(capsys, tmp_path, argv, message):
