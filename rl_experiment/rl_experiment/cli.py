@@ -177,8 +177,10 @@ def config_tokens(path: str) -> list[str]:
     if not isinstance(data, dict):
         raise UsageError(f"--config {path} must be a mapping of option: value")
     data.pop("run", None)
-    merged = {**(data.pop("agent_options", None) or {}), **(data.pop("env_options", None) or {})}
-    merged.update(data)
+    sections = [data.pop(key, None) or {} for key in ("agent_options", "env_options")]
+    if not all(isinstance(section, dict) for section in sections):
+        raise UsageError(f"agent_options and env_options in {path} must be mappings")
+    merged = {**sections[0], **sections[1], **data}
     table = options()
     valid = sorted({*RUNNER_KEYS, *table, *ALIASES})
     tokens: list[str] = []

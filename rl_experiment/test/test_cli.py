@@ -129,6 +129,7 @@ def test_yaml_config_and_flags_override_it(capsys, tmp_path):
         ("agent: qlearner\nenv: taxi\nstochastic: maybe\n", "must be true or false"),
         ("agent: qlearner\nenv: taxi\nalpha: [1, 2]\n", "invalid float value"),
         ("- qlearner\n", "must be a mapping"),
+        ("agent: qlearner\nenv: taxi\nagent_options: [1]\n", "must be mappings"),
     ],
 )
 def test_bad_yaml_config_exits_2(capsys, tmp_path, text, message):
