@@ -80,7 +80,7 @@ def report(title: str, config: ExperimentConfig, seeds: list[int], repeats: int,
             steps[name] = sum(fn(config, seed) for seed in seeds)
             rates[name] = max(rates[name], steps[name] / (time.perf_counter() - start))
     for name in ways:
-        print(f"  {name:13} {rates[name]:12,.0f} steps/s  ({steps[name]} steps)")
+        print(f"  {name:13} {rates[name]:12,.1f} steps/s  ({steps[name]} steps)")
     for name in ("runner loop", "runner + CSV"):
         overhead = rates["direct"] / rates[name] - 1
         extra = 1e6 * (1 / rates[name] - 1 / rates["direct"])
