@@ -1,17 +1,17 @@
 """Benchmark: how fast an agent learns a domain, over several seeds (sequential agent).
 
-Runs ``--agent`` on ``--env`` for ``--seeds`` seeds and ``--episodes`` episodes each (an
-episode ends at a terminal state or at the domain's step cap: 1000 steps, 100 for the car
-tasks), with the environment's seed experiences given first. Prints, per episode, the mean
-reward over seeds and its 95% interval (Student t), then per seed the episode at which the
-5-episode moving average first reaches 90% of its final level (the mean of the last 5
-episodes; "90%" measured on the distance from the first episode's reward). For the car
-tasks it also prints the reward of a near-optimal controller (exhaustive 3-step lookahead
-on the true simulator). ``--csv FILE`` writes one row per (seed, episode).
-Prints figures only; asserts nothing.
+Runs ``--agent`` on ``--env`` for ``--seeds`` seeds and ``--episodes`` episodes each, in
+the loop of ``rl_experiment`` (an episode ends at a terminal state or at the domain's step
+cap: 1000 steps, 100 for the car tasks), with the environment's seed experiences first.
+Prints, per episode, the mean reward over seeds and its 95% interval (Student t), then per
+seed the episode at which the 5-episode moving average first reaches 90% of its final
+level (the mean of the last 5 episodes; "90%" measured on the distance from the first
+episode's reward). For the car tasks it also prints the reward of a near-optimal
+controller (exhaustive 3-step lookahead on the true simulator). ``--csv FILE`` writes one
+row per (seed, episode). Prints figures only; asserts nothing.
 
     python tests/bench/sample_efficiency.py --agent texplore --env car2to5 --model m5tree \\
-        --history 2 --planner-bins --rollouts 200 --seeds 5 --episodes 20
+        --history 2 --planner-bins --rollouts 100 --seeds 5 --episodes 20
 """
 
 from __future__ import annotations
@@ -28,15 +28,18 @@ from scipy import stats
 from rl_agent import agent_options, make_agent
 from rl_env import make
 from rl_env.registry import spec
+from rl_experiment.runner import episodes
 
 
 def run_seed(args: argparse.Namespace, seed: int) -> list[tuple[float, int]]:
-    """Return (reward sum, steps) for every episode of one seed."""
+    """Return (reward sum, steps) for every episode of one seed (the experiment runner's loop)."""
     env = make(args.env, seed=seed)
     accepted = agent_options(args.agent)
     options = {"rollouts": args.rollouts} if args.rollouts and "rollouts" in accepted else {}
     if args.model:
         options["model"] = args.model
+    if args.planner:
+        options["planner"] = args.planner
     if args.gamma is not None:
         options["gamma"] = args.gamma
     if args.history:
@@ -48,24 +51,10 @@ def run_seed(args: argparse.Namespace, seed: int) -> list[tuple[float, int]]:
     agent = make_agent(args.agent, env.description, seed=seed + 1, **options)
     agent.seed_with(env.seed_experiences())
     cap = spec(args.env).max_steps
-    out = []
-    for _ in range(args.episodes):
-        env.reset()
-        total, steps = 0.0, 0
-        action = agent.first_action(env.sensation())
-        while True:
-            reward = env.apply(action)
-            total += reward
-            steps += 1
-            if env.terminal():
-                agent.last_action(reward)
-                break
-            if steps >= cap:
-                break
-            action = agent.next_action(reward, env.sensation())
-        out.append((total, steps))
-    agent.close()
-    return out
+    try:
+        return [(e.reward, e.steps) for e in episodes(env, agent, args.episodes, cap)]
+    finally:
+        agent.close()
 
 
 def lookahead_reward(name: str, seed: int, depth: int = 3) -> float:
@@ -99,6 +88,7 @@ def main() -> None:
     parser.add_argument("--agent", default="texplore")
     parser.add_argument("--env", default="car2to5")
     parser.add_argument("--model", default="", help="override the agent's model")
+    parser.add_argument("--planner", default="", help="override the agent's planner")
     parser.add_argument("--gamma", type=float, default=None, help="override the discount")
     parser.add_argument("--history", type=int, default=0)
     parser.add_argument("--nstates", type=int, default=0)
@@ -132,8 +122,8 @@ def main() -> None:
         with open(args.csv, "w", newline="") as f:
             writer = csv.writer(f)
             writer.writerow(["seed", "episode", "reward", "steps"])
-            for seed, episodes in results.items():
-                for e, (reward, steps) in enumerate(episodes):
+            for seed, rows in results.items():
+                for e, (reward, steps) in enumerate(rows):
                     writer.writerow([seed, e + 1, reward, steps])
 
 
