@@ -128,7 +128,7 @@ class ModelBasedAgent(Agent):
 
     Raises:
         ValueError: for unknown names or incompatible options (R-MAX with a history but
-            not ``mbs``, a history with a planner other than UCT or MBS, MBS without one).
+            not ``mbs``, a history with a planner other than the UCTs or MBS, MBS without one).
     """
 
     def __init__(
