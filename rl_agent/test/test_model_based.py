@@ -66,6 +66,8 @@ def test_history_is_zeroed_at_episode_start():
         ({"explore": "variancenovelty", "history": 1}, "does not take a history yet"),
         ({"actrate": 0.0}, "actrate"),
         ({"gamma": 1.5}, "gamma"),
+        ({"epsilon": 2.0}, "epsilon must be in"),
+        ({"lambda": -0.1}, "lambda must be in"),
         ({"nmodels": 0}, "nmodels"),
         ({"combo": "median"}, "median"),
     ],

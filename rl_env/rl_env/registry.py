@@ -38,7 +38,10 @@ class EnvSpec:
         gym_name: the name in its Gymnasium id, ``rl_env/<gym_name>-v0``.
         fixed: options this name fixes (for example a start and target velocity).
         max_steps: the release's step cap for one episode in the experiment runner (also
-            the Gymnasium time limit); non-episodic domains count it as one "episode".
+            the Gymnasium time limit).
+        stepwise: the experiment runner runs it as one endless episode, step by step, as
+            the release did (Light World, Stocks). Every other domain runs in episodes,
+            the never-terminal car tasks included (episodes of ``max_steps``).
     """
 
     cls: type[Environment]
@@ -46,6 +49,7 @@ class EnvSpec:
     gym_name: str
     fixed: Mapping[str, Any] = field(default_factory=dict)
     max_steps: int = 1000
+    stepwise: bool = False
 
 
 ENVIRONMENTS: dict[str, EnvSpec] = {
@@ -56,7 +60,10 @@ ENVIRONMENTS: dict[str, EnvSpec] = {
     "mcar": EnvSpec(MountainCar, "Mountain Car, optional observation delay", "MountainCar"),
     "cartpole": EnvSpec(CartPole, "Cart-Pole balancing", "CartPole"),
     "lightworld": EnvSpec(
-        LightWorld, "Light World: key, lock and door in four rooms (non-episodic)", "LightWorld"
+        LightWorld,
+        "Light World: key, lock and door in four rooms (non-episodic)",
+        "LightWorld",
+        stepwise=True,
     ),
     "car2to7": EnvSpec(
         CarVelocity,
@@ -90,7 +97,10 @@ ENVIRONMENTS: dict[str, EnvSpec] = {
     "tworooms": EnvSpec(TwoRooms, "Two Rooms 5x11 gridworld, optional action delay", "TwoRooms"),
     "energy": EnvSpec(EnergyRooms, "Four Rooms with energy and refuelling stations", "EnergyRooms"),
     "stocks": EnvSpec(
-        Stocks, "Stocks: sectors of rising and falling stocks (non-episodic)", "Stocks"
+        Stocks,
+        "Stocks: sectors of rising and falling stocks (non-episodic)",
+        "Stocks",
+        stepwise=True,
     ),
 }
 

@@ -22,7 +22,7 @@ from typing import NoReturn
 import yaml
 
 from rl_agent.registry import AGENTS
-from rl_env.registry import ENVIRONMENTS, make
+from rl_env.registry import ENVIRONMENTS
 from rl_experiment.catalog import ALIASES, Option, options
 from rl_experiment.config import SEEDING, ExperimentConfig, parse_seeds, resolve
 from rl_experiment.progress import Progress
@@ -238,7 +238,7 @@ def execute(launch: Launch, argv: Sequence[str]) -> None:
     """Run every trial of ``launch``, writing its files; print rewards or the summary table."""
     config, out = launch.config, launch.out
     out.mkdir(parents=True, exist_ok=True)
-    episodic = in_episodes(make(config.env, **config.env_options))
+    episodic = in_episodes(config.env)
     write_config(out, config, {
         "seeding": SEEDING,
         "in_episodes": episodic,

@@ -20,12 +20,8 @@ import numpy as np
 
 from rl_agent.registry import make_agent
 from rl_common import Agent, Environment, Experience
-from rl_env.envs.carvelocity import CarVelocity
 from rl_env.registry import make, spec
 from rl_experiment.config import ExperimentConfig
-
-#: Never-terminal domains that the release's runner still ran in episodes of the step cap.
-CAPPED = (CarVelocity,)
 
 
 class Episode(NamedTuple):
@@ -44,9 +40,13 @@ class Episode(NamedTuple):
     seconds: float
 
 
-def in_episodes(env: Environment) -> bool:
-    """Return True if ``env`` runs in episodes, False if step by step."""
-    return env.episodic or isinstance(env, CAPPED)
+def in_episodes(name: str) -> bool:
+    """Return True if the domain ``name`` runs in episodes, False if step by step.
+
+    Raises:
+        ValueError: if ``name`` is not registered.
+    """
+    return not spec(name).stepwise
 
 
 def build(config: ExperimentConfig, seed: int) -> tuple[Environment, Agent]:
@@ -69,7 +69,7 @@ def trial(config: ExperimentConfig, seed: int) -> Iterator[Episode]:
     env, agent = build(config, seed)
     try:
         agent.seed_with(env.seed_experiences())
-        if in_episodes(env):
+        if in_episodes(config.env):
             yield from episodes(env, agent, config.nepisodes, spec(config.env).max_steps)
         else:
             yield from steps(env, agent, config.nepisodes)

@@ -88,7 +88,9 @@ def test_steps_are_one_step_episodes_of_one_endless_run():
      ("stocks", False), ("lightworld", False)],
 )
 def test_which_domains_run_in_episodes(name, expected):
-    assert in_episodes(make(name)) is expected
+    assert in_episodes(name) is expected
+    if not expected:
+        assert not make(name).description.episodic
 
 
 def fake_build(agent, env):

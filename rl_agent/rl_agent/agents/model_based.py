@@ -165,6 +165,10 @@ class ModelBasedAgent(Agent):
             raise ValueError(f"actrate must be > 0, got {actrate}")
         if not 0 < gamma <= 1:
             raise ValueError(f"gamma must be in (0, 1], got {gamma}")
+        if not 0 <= epsilon <= 1:
+            raise ValueError(f"epsilon must be in [0, 1], got {epsilon}")
+        if not 0 <= lambda_ <= 1:
+            raise ValueError(f"lambda must be in [0, 1], got {lambda_}")
         if history < 0 or nstates < 0 or rollouts < 0 or nmodels < 1:
             raise ValueError("history, nstates and rollouts must be >= 0 and nmodels >= 1")
         if planner_kind == "mbs" and not history:
