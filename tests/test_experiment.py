@@ -90,8 +90,11 @@ def gone(pid):
         return True
 
 
-@pytest.mark.parametrize("seeds", ["5", "1-2"])
-def test_ctrl_c_leaves_valid_partial_csvs_and_exits_130(tmp_path, seeds):
+@pytest.mark.parametrize(
+    "seeds,stop,code",
+    [("5", signal.SIGINT, 130), ("1-2", signal.SIGINT, 130), ("1-2", signal.SIGTERM, 143)],
+)
+def test_ctrl_c_or_kill_leaves_valid_partial_csvs_and_stops_workers(tmp_path, seeds, stop, code):
     out = tmp_path / "r"
     args = ["--agent", "qlearner", "--env", "taxi", "--nepisodes", "100000000",
             "--seeds", seeds, "--workers", "2", "--out", str(out)]
@@ -101,13 +104,14 @@ def test_ctrl_c_leaves_valid_partial_csvs_and_exits_130(tmp_path, seeds):
         paths = [out / f"seed-{s}.csv" for s in ([5] if seeds == "5" else [1, 2])]
         wait_for_rows(paths, 3)
         workers = children(process.pid)
-        process.send_signal(signal.SIGINT)
+        process.send_signal(stop)
         _, err = process.communicate(timeout=30)
     finally:
         if process.poll() is None:
             process.kill()
-    assert process.returncode == 130
-    assert err == f"experiment: interrupted; partial results in {out}\n"
+    assert process.returncode == code
+    word = "interrupted" if stop == signal.SIGINT else "terminated"
+    assert err == f"experiment: {word}; partial results in {out}\n"
     for path in paths:
         table = rows(path)
         assert len(table) >= 3

@@ -12,7 +12,9 @@ from __future__ import annotations
 import argparse
 import importlib.util
 import os
+import signal
 import sys
+import threading
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -274,10 +276,21 @@ def execute(launch: Launch, argv: Sequence[str]) -> None:
         plot_curve(out / "learning_curve.png", summary, f"{config.agent} on {config.env}", xlabel)
 
 
+class Terminated(KeyboardInterrupt):
+    """SIGTERM arrived: stop like Ctrl-C (workers stopped, partial files kept)."""
+
+
+def _terminate(signum: int, frame: object) -> None:
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)
+    raise Terminated
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    """Run the command; return its exit code."""
+    """Run the command; return its exit code (130 after Ctrl-C, 143 after SIGTERM)."""
     argv = list(sys.argv[1:] if argv is None else argv)
     launch = None
+    in_main = threading.current_thread() is threading.main_thread()
+    previous = signal.signal(signal.SIGTERM, _terminate) if in_main else None
     try:
         launch = parse(argv)
         execute(launch, argv)
@@ -287,9 +300,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     except TrialError as exc:
         print(f"experiment: error: {exc}", file=sys.stderr)
         return 1
-    except KeyboardInterrupt:
+    except KeyboardInterrupt as exc:
         where = f"; partial results in {launch.out}" if launch else ""
-        print(f"experiment: interrupted{where}", file=sys.stderr)
-        return 130
+        word = "terminated" if isinstance(exc, Terminated) else "interrupted"
+        print(f"experiment: {word}{where}", file=sys.stderr)
+        return 143 if isinstance(exc, Terminated) else 130
+    finally:
+        if in_main:
+            signal.signal(signal.SIGTERM, previous)
     print(f"experiment: results in {launch.out}", file=sys.stderr)
     return 0

@@ -7,6 +7,7 @@ from pathlib import Path
 import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
+from matplotlib.ticker import MaxNLocator
 
 from rl_experiment.results import Summary
 
@@ -25,6 +26,7 @@ def plot_curve(path: Path, summary: Summary, title: str, xlabel: str = "episode"
         axes.legend(loc="lower right", frameon=False)
     axes.set_title(f"{title} ({summary.seeds} seed{'s' * (summary.seeds > 1)})")
     axes.set_xlabel(xlabel)
+    axes.xaxis.set_major_locator(MaxNLocator(integer=True))
     axes.set_ylabel("reward")
     axes.grid(alpha=0.3)
     figure.savefig(path)
