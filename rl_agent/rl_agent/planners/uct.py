@@ -106,36 +106,39 @@ def _rehash(keys, n_rows, size):
 
 
 @numba.njit(nogil=True, cache=True)
-def _row_of(key, keys, table, pred_off, ctx):
-    """Return the prediction row of ``key``, adding an empty one if it is new.
+def _insert(key, keys, table, ctx, count):
+    """Return ``(row, new)``: the row of ``key``, added as row ``ctx[count]`` if it is new.
 
     Room is checked before.
     """
     found = _find(keys, table, key)
     if found >= 0:
-        return found
-    row = ctx[_ROWS]
-    ctx[_ROWS] += 1
+        return found, False
+    row = ctx[count]
+    ctx[count] += 1
     table[-1 - found] = row
     keys[row, :] = key
-    pred_off[row, :] = -1
+    return row, True
+
+
+@numba.njit(nogil=True, cache=True)
+def _row_of(key, keys, table, pred_off, ctx):
+    """Return the prediction row of ``key``, adding an empty one if it is new."""
+    row, new = _insert(key, keys, table, ctx, _ROWS)
+    if new:
+        pred_off[row, :] = -1
     return row
 
 
 @numba.njit(nogil=True, cache=True)
 def _vrow_of(key, vkeys, vtable, q, visits, acts, ctx, rng):
-    """Return the value row of ``key``, adding a fresh node if it is new (room checked before)."""
-    found = _find(vkeys, vtable, key)
-    if found >= 0:
-        return found
-    row = ctx[_VROWS]
-    ctx[_VROWS] += 1
-    vtable[-1 - found] = row
-    vkeys[row, :] = key
-    for a in range(q.shape[1]):
-        q[row, a] = 0.01 * _uniform(rng)
-        acts[row, a] = 1
-    visits[row] = 1
+    """Return the value row of ``key``, adding a fresh node if it is new."""
+    row, new = _insert(key, vkeys, vtable, ctx, _VROWS)
+    if new:
+        for a in range(q.shape[1]):
+            q[row, a] = 0.01 * _uniform(rng)
+            acts[row, a] = 1
+        visits[row] = 1
     return row
 
 
