@@ -8,7 +8,7 @@ seed the episode at which the 5-episode moving average first reaches 90% of its 
 level (the mean of the last 5 episodes; "90%" measured on the distance from the first
 episode's reward). For the car tasks it also prints the reward of a near-optimal
 controller (exhaustive 3-step lookahead on the true simulator). ``--csv FILE`` writes one
-row per (seed, episode). Prints figures only; asserts nothing.
+row per (seed, episode). Progress goes to stderr. Prints figures only; asserts nothing.
 
     python tests/bench/sample_efficiency.py --agent texplore --env car2to5 --model m5tree \\
         --history 2 --planner-bins --rollouts 100 --seeds 5 --episodes 20
@@ -20,6 +20,7 @@ import argparse
 import copy
 import csv
 import itertools
+import sys
 import time
 
 import numpy as np
@@ -51,8 +52,13 @@ def run_seed(args: argparse.Namespace, seed: int) -> list[tuple[float, int]]:
     agent = make_agent(args.agent, env.description, seed=seed + 1, **options)
     agent.seed_with(env.seed_experiences())
     cap = spec(args.env).max_steps
+    out = []
     try:
-        return [(e.reward, e.steps) for e in episodes(env, agent, args.episodes, cap)]
+        for e in episodes(env, agent, args.episodes, cap):
+            print(f"seed {seed} episode {e.episode}: reward {e.reward:.1f}, {e.steps} steps, "
+                  f"{e.seconds:.1f} s", file=sys.stderr, flush=True)
+            out.append((e.reward, e.steps))
+        return out
     finally:
         agent.close()
 
