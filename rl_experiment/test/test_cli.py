@@ -149,6 +149,23 @@ def test_help_explains_every_flag(capsys):
         assert flag in text
 
 
+#: The original runner's options (issue 6), every one a flag here.
+ORIGINAL = (
+    "agent env nepisodes seed gamma epsilon alpha lambda actrate m model planner explore "
+    "combo nmodels reltrans abstrans history nstates k v n filename deterministic "
+    "stochastic delay lag nolag highvar nsectors nstocks prints b discountfactor"
+).split()
+
+
+def test_every_option_of_the_original_runner_is_a_flag(capsys):
+    with pytest.raises(SystemExit):
+        main(["--help"])
+    text = capsys.readouterr().out
+    missing = [name for name in ORIGINAL if f"--{name} " not in text and f"--{name}," not in text
+               and f"--{name}]" not in text and f"--{name}\n" not in text]
+    assert not missing
+
+
 def test_non_episodic_domain_runs_steps(capsys, tmp_path):
     code, out, err = run(capsys, "--agent", "qlearner", "--env", "lightworld", "--nepisodes",
                          "30", "--out", str(tmp_path / "r"))
