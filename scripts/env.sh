@@ -114,6 +114,10 @@ _build() {
     tail -n 40 "${log}" >&2
     die "colcon build failed (see log/build.log)."
   fi
+  # numba's cache checks only a function's own file: a compiled function that calls one in
+  # another changed module would keep the old code. Sources changed, so drop every cache.
+  find "${WS_ROOT}/install" "${WS_ROOT}"/rl_* -path '*/__pycache__/*' \
+    \( -name '*.nbi' -o -name '*.nbc' \) -delete 2>/dev/null || true
   echo "${want}" >"${STAMPS}/build"
 }
 

@@ -13,6 +13,15 @@ def clip_reward(model, reward):
     return float(np.clip(reward, desc.min_reward, desc.max_reward))
 
 
+def within_bounds(model, i, values, p):
+    """Clip feature i's next values to its range and merge equal ones (first order kept)."""
+    desc = model.description
+    values = np.clip(values, desc.min_state[i], desc.max_state[i])
+    uniq, first, inverse = np.unique(values, return_index=True, return_inverse=True)
+    order = np.argsort(first)
+    return uniq[order], np.bincount(inverse, weights=p)[order]
+
+
 def reference(model, x):
     """Combine the forests' Python predictions the way the packed query must."""
     n = model.n_features
@@ -39,6 +48,7 @@ def reference(model, x):
         conf += forest.confidence(x)
         if model.relative:
             values = values + x[i]
+        values, p = within_bounds(model, i, values, p)
         joint = probs[:, None] * p[None, :]
         keep = joint >= model.min_prob
         if not keep.any():
@@ -93,6 +103,19 @@ def test_packed_query_equals_reference(learner, n_trees, combination, episodic):
         assert got[0].shape == want[0].shape
         assert np.allclose(got[0], want[0]) and np.allclose(got[1], want[1])
         assert np.allclose(got[2:], want[2:])
+
+
+def test_next_states_stay_within_the_feature_ranges():
+    desc, exps = noisy_grid(True)
+    # in the middle of the grid "action 2" always moves +1: near the border it must not
+    # predict a step past 9
+    model = FactoredModel(desc, n_trees=5, combination="average", seed=0)
+    model.update([e for e in exps if e.state[0] < 7])
+    for cell in ([9.0, 9.0], [8.0, 9.0], [0.0, 0.0]):
+        for action in range(3):
+            prediction = model.query(np.array(cell), action)
+            assert (prediction.next_states >= 0).all() and (prediction.next_states <= 9).all()
+            assert len({tuple(s) for s in prediction.next_states}) == len(prediction.probs)
 
 
 def test_query_uses_the_latest_pack():

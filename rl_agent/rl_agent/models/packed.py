@@ -30,7 +30,7 @@ _KL_FLOOR = 0.01
 INT_FIELDS = ("feature", "equal", "left", "right", "leaf", "node_off", "leaf_off", "start",
               "discrete")
 FLOAT_FIELDS = ("threshold", "leaf_n", "values", "counts", "coef", "weights", "threshold_out",
-                "out_range", "params")
+                "out_range", "params", "bounds")
 
 
 class PackedModel(NamedTuple):
@@ -41,7 +41,8 @@ class PackedModel(NamedTuple):
     for :data:`FLOAT_FIELDS`. Two arrays cross into compiled code much faster than
     eighteen. ``params`` is ``[n_features, n_trees, slots, relative, episodic, m, min_prob,
     width, n_inputs, min_reward, max_reward]``; ``coef`` is ``(leaves, n_inputs + 1)`` and
-    ``weights`` ``(outputs, slots)``, both flattened.
+    ``weights`` ``(outputs, slots)``, both flattened; ``bounds`` is the features' minima
+    then maxima.
     """
 
     ints: np.ndarray
@@ -136,6 +137,7 @@ def pack(model) -> PackedModel:  # noqa: ANN001 (a FactoredModel; import cycle)
                 model.description.max_reward,
             ]
         ),
+        "bounds": np.concatenate([model.description.min_state, model.description.max_state]),
     }
     return PackedModel(
         _concat([ints[k] for k in INT_FIELDS], np.int64),
@@ -171,14 +173,15 @@ def query_packed(P, x):  # noqa: N803
     leaf_off = ints[ints[6] : ints[7]]
     start = ints[ints[7] : ints[8]]
     discrete = ints[ints[8] : ints[9]]
-    fo = np.empty(10, dtype=np.int64)
-    for k in range(10):
+    fo = np.empty(11, dtype=np.int64)
+    for k in range(11):
         fo[k] = int(fl[k])
     threshold = fl[fo[0] : fo[1]]
     leaf_n = fl[fo[1] : fo[2]]
     values = fl[fo[2] : fo[3]]
     counts = fl[fo[3] : fo[4]]
     params = fl[fo[8] : fo[9]]
+    bounds = fl[fo[9] : fo[10]]
     n_in = int(params[8])
     slots = int(params[2])
     coef = fl[fo[4] : fo[5]].reshape((leaf_n.size, n_in + 1))
@@ -309,14 +312,30 @@ def query_packed(P, x):  # noqa: N803
             confidence += conf[i]
         states = np.zeros((1, n_features))
         probs = np.ones(1)
+        fv = np.empty(out_v.shape[1])
+        fp = np.empty(out_v.shape[1])
         for i in range(n_features):
+            # the feature's next values, kept within its range (a tree's change can point
+            # past a wall or a bound), equal values merged
+            k = 0
+            for c in range(out_len[i]):
+                value = out_v[i, c] + (x[i] if relative else 0.0)
+                value = min(max(value, bounds[i]), bounds[n_features + i])
+                merged = False
+                for q in range(k):
+                    if fv[q] == value:
+                        fp[q] += out_p[i, c]
+                        merged = True
+                        break
+                if not merged:
+                    fv[k], fp[k] = value, out_p[i, c]
+                    k += 1
             n_cur = probs.size
-            k = out_len[i]
             best = 0.0
             kept = 0
             for r in range(n_cur):
                 for c in range(k):
-                    joint = probs[r] * out_p[i, c]
+                    joint = probs[r] * fp[c]
                     best = max(best, joint)
                     if joint >= min_prob:
                         kept += 1
@@ -325,14 +344,11 @@ def query_packed(P, x):  # noqa: N803
             idx = 0
             for r in range(n_cur):
                 for c in range(k):
-                    joint = probs[r] * out_p[i, c]
+                    joint = probs[r] * fp[c]
                     if joint >= min_prob or (kept == 0 and joint == best):
                         if idx < new_probs.size:
                             new_states[idx, :] = states[r, :]
-                            value = out_v[i, c]
-                            if relative:
-                                value += x[i]
-                            new_states[idx, i] = value
+                            new_states[idx, i] = fv[c]
                             new_probs[idx] = joint
                             idx += 1
             states = new_states[:idx]
