@@ -301,6 +301,13 @@ def fit_linear(X, y, rows, mask, coef):  # noqa: N803  # pragma: no cover
             coef[d] -= c * mean[a]
             if c != 0.0:
                 n_coef += 1
+    return _abs_error(X, y, rows, coef), n_coef
+
+
+@numba.njit(nogil=True, cache=True)
+def _abs_error(X, y, rows, coef):  # noqa: N803  # pragma: no cover
+    """Return the sum over ``rows`` of |y - the linear model ``coef``'s prediction|."""
+    d = X.shape[1]
     err = 0.0
     for r in rows:
         pred = coef[d]
@@ -308,7 +315,7 @@ def fit_linear(X, y, rows, mask, coef):  # noqa: N803  # pragma: no cover
             if coef[j] != 0.0:
                 pred += coef[j] * X[r, j]
         err += abs(y[r] - pred)
-    return err, n_coef
+    return err
 
 
 @numba.njit(nogil=True, cache=True)
@@ -347,14 +354,7 @@ def _fit_from_sums(X, y, rows, mask, x_min, x_max, prod, sums, shift, gram, coef
             coef[d] -= c * (shift[used[a]] + sums[used[a]] / n)
             if c != 0.0:
                 n_coef += 1
-    err = 0.0
-    for r in rows:
-        pred = coef[d]
-        for j in range(d):
-            if coef[j] != 0.0:
-                pred += coef[j] * X[r, j]
-        err += abs(y[r] - pred)
-    return err, n_coef
+    return _abs_error(X, y, rows, coef), n_coef
 
 
 @numba.njit(nogil=True, cache=True)
