@@ -114,6 +114,16 @@ class Environment(ABC):
         """Return the experiences given to an agent before learning starts (none by default)."""
         return []
 
+    @property
+    def planner_bins(self) -> tuple[int, ...]:
+        """Return the grid steps per feature the release's runner planned this domain on.
+
+        Empty (the default) for domains it planned on exact states; the car tasks override
+        it. The experiment runner gives this grid to model-based agents that set neither
+        ``nstates`` nor ``bins``.
+        """
+        return ()
+
     def reseed(self, seed: SeedLike) -> None:
         """Replace the random stream; the next ``reset()`` starts a reproducible run."""
         self.rng = make_rng(seed)

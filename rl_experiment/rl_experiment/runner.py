@@ -13,8 +13,8 @@ from __future__ import annotations
 
 import sys
 import time
-from collections.abc import Iterator, Sequence
-from typing import NamedTuple, TextIO
+from collections.abc import Iterator, Mapping, Sequence
+from typing import Any, NamedTuple, TextIO
 
 import numpy as np
 
@@ -56,8 +56,24 @@ def build(config: ExperimentConfig, seed: int) -> tuple[Environment, Agent]:
         ValueError, TypeError, FileNotFoundError: for options the components reject.
     """
     env = make(config.env, seed=seed, **config.env_options)
-    agent = make_agent(config.agent, env.description, seed=seed + 1, **config.agent_options)
+    options = with_planner_grid(env, config.agent_options)
+    agent = make_agent(config.agent, env.description, seed=seed + 1, **options)
     return env, PrintingAgent(agent) if config.prints else agent
+
+
+def with_planner_grid(env: Environment, options: Mapping[str, Any]) -> dict[str, Any]:
+    """Return ``options`` with the domain's planning grid as ``bins`` where none is set.
+
+    The release's runner planned the car tasks on a fixed grid (``env.planner_bins``: 12,
+    120, 4, 10 steps) whenever ``--nstates`` was 0; so does this one for an agent that takes
+    ``bins`` and sets neither ``nstates`` nor ``bins``. ``bins`` of zeros plans on exact
+    states.
+    """
+    out = dict(options)
+    grid = env.planner_bins
+    if grid and "bins" in out and not out["bins"] and not out.get("nstates"):
+        out["bins"] = ",".join(str(b) for b in grid)
+    return out
 
 
 def trial(config: ExperimentConfig, seed: int) -> Iterator[Episode]:

@@ -150,3 +150,19 @@ def test_prints_reports_every_call(capsys):
     assert err[0] == "seeded with 4 experiences"
     assert err[1].startswith("first state [") and "-> action" in err[1]
     assert all(line.startswith("reward ") for line in err[2:])
+
+
+def test_car_tasks_plan_on_the_release_grid_unless_told_otherwise():
+    car, taxi = make("car2to7", seed=0), make("taxi", seed=0)
+    defaults = {"nstates": 0, "bins": ""}
+    assert runner.with_planner_grid(car, defaults)["bins"] == "12,120,4,10"
+    assert runner.with_planner_grid(car, {"nstates": 10, "bins": ""})["bins"] == ""
+    assert runner.with_planner_grid(car, {"nstates": 0, "bins": "0,0,0,0"})["bins"] == "0,0,0,0"
+    assert runner.with_planner_grid(car, {"alpha": 0.3}) == {"alpha": 0.3}  # no bins option
+    assert runner.with_planner_grid(taxi, defaults) == defaults
+    config = resolve("texplore", "car2to7", {}, nepisodes=1, seeds=(0,))
+    _, agent = runner.build(config, 0)
+    try:
+        assert agent.planner.discretizer.bins.tolist() == [12, 120, 4, 10]
+    finally:
+        agent.close()
