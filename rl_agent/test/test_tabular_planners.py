@@ -1,15 +1,17 @@
 """Value iteration, policy iteration and prioritized sweeping on hand-built models, on a learned
 Taxi model, and within their budgets; the shared tests run once per planner."""
 
-import time
+import itertools
 
 import numpy as np
 import pytest
 
 from conftest import taxi_optimal_steps
+from rl_agent.models.exploration import ExplorationModel
 from rl_agent.models.factored import FactoredModel
 from rl_agent.models.model import Model, Prediction
 from rl_agent.models.rmax import RMaxModel
+from rl_agent.planners import tabular
 from rl_agent.planners.base import Discretizer
 from rl_agent.planners.policy_iteration import PolicyIteration
 from rl_agent.planners.sweeping import PrioritizedSweeping
@@ -166,12 +168,26 @@ def test_value_iteration_taxi_policy_is_optimal_on_a_learned_factored_model(fact
     assert_optimal_on_taxi(make(ValueIteration, factored_taxi, 6, gamma=0.99))
 
 
-def test_non_converging_values_stop_at_the_time_cap(planner_cls):
-    planner = make(planner_cls, FunctionModel(ring_step), 2, gamma=1.0, max_time=0.2)
-    start = time.perf_counter()
+class FakeTime:
+    """Stands in for the ``time`` module: each reading of the clock advances it 10 ms."""
+
+    def __init__(self):
+        self.readings = itertools.count()
+
+    def perf_counter(self):
+        return 0.01 * next(self.readings)
+
+
+def test_non_converging_values_stop_at_the_time_cap(planner_cls, monkeypatch):
+    planner = make(planner_cls, FunctionModel(cycle_step), 2, gamma=1.0, max_time=0.2)
+    clock = FakeTime()
+    monkeypatch.setattr(tabular, "time", clock)
     planner.best_action(np.zeros(1))
-    assert time.perf_counter() - start < 0.2 + 0.3
     assert not planner.last_plan.converged
+    assert 0 < planner.last_plan.loops < 500000
+    # The budget is checked between batches of growing size: 20 readings (0.2 s) and a few.
+    assert 0.2 <= planner.last_plan.seconds < 0.3
+    assert next(clock.readings) < 30
 
 
 def test_value_iteration_loop_cap():
@@ -273,3 +289,102 @@ def test_same_seed_same_choices(planner_cls):
         return [planner.best_action(np.array([float(i)])) for i in range(20)]
 
     assert run() == run()
+
+
+def withheld_taxi(sweep):
+    """Return the Taxi sweep split in two: the experiences of five states, and the others."""
+    withheld = {(0.0, 0.0, 0.0, 1.0), (0.0, 4.0, 1.0, 2.0), (4.0, 0.0, 2.0, 3.0),
+                (2.0, 2.0, 4.0, 0.0), (4.0, 3.0, 3.0, 0.0)}
+    late = [e for e in sweep[1] if tuple(e.state.tolist()) in withheld]
+    early = [e for e in sweep[1] if tuple(e.state.tolist()) not in withheld]
+    assert len(late) == 6 * len(withheld)
+    return early, late
+
+
+class CountingRMax(RMaxModel):
+    """R-MAX counts that count the queries asked of them."""
+
+    queries = 0
+
+    def query(self, state, action):
+        self.queries += 1
+        return super().query(state, action)
+
+
+def plan_from_start(planner, model, experiences):
+    planner.set_model(model)
+    for e in experiences:
+        planner.observe(e)
+    planner.plan_on_new_model()
+
+
+@pytest.mark.parametrize("explore", [False, True], ids=["greedy", "unknown"])
+def test_replanning_after_a_model_change_is_incremental(planner_cls, tol, sweep, explore):
+    """After new experiences, the warm re-plan asks only for the changed states, ends at
+    the values of a plan from scratch and backs up fewer (state, action) pairs."""
+    desc, _ = sweep
+    early, late = withheld_taxi(sweep)
+
+    def model():
+        counts = CountingRMax(6, n_features=4, m=1)
+        if not explore:
+            return counts, counts
+        return counts, ExplorationModel(
+            counts, "unknown", min_state=desc.min_state, max_state=desc.max_state, qmax=20.0
+        )
+
+    counts, warm_model = model()
+    counts.update(early)
+    warm = make(planner_cls, warm_model, 6, gamma=0.95)
+    plan_from_start(warm, warm_model, early)
+    assert warm.last_plan.converged
+    before = warm.q.copy()
+    queries = counts.queries
+    warm_model.update(late)
+    for e in late:
+        warm.observe(e)
+    warm.plan_on_new_model()
+    assert counts.queries - queries == 6 * 5  # the five states of the new experiences
+    assert warm.last_plan.converged
+
+    cold_counts, cold_model = model()
+    cold_counts.update(early + late)
+    cold = make(planner_cls, cold_model, 6, gamma=0.95)
+    plan_from_start(cold, cold_model, early + late)
+    assert cold.last_plan.converged
+    assert warm.num_states == cold.num_states
+    for key in cold._keys:
+        assert warm.q_values(np.array(key)) == pytest.approx(
+            cold.q_values(np.array(key)), abs=tol
+        )
+    assert np.abs(warm.q - before).max() > 10 * tol  # the new experiences changed values
+    assert warm.last_plan.updates < cold.last_plan.updates
+
+
+def test_replanning_without_a_change_backs_up_nothing(planner_cls):
+    reward = {"goal": 1.0}
+    model = FunctionModel(lambda s, a: chain_step(s, a, goal_reward=reward["goal"]))
+    planner = make(planner_cls, model, 2, gamma=0.9)
+    planner.best_action(np.zeros(1))
+    first = planner.last_plan.updates
+    planner.plan_on_new_model()  # a model that may generalise: every state is asked again
+    assert planner.last_plan.updates == 0 and planner.last_plan.converged
+    reward["goal"] = 2.0
+    planner.plan_on_new_model()
+    assert 0 < planner.last_plan.updates < first
+
+
+def test_only_models_that_change_where_trained_are_replanned_locally():
+    desc = Taxi().description
+    counts = RMaxModel(6, n_features=4)
+    bounds = {"min_state": desc.min_state, "max_state": desc.max_state}
+    assert tabular.changes_where_trained(counts)
+    assert tabular.changes_where_trained(ExplorationModel(counts, "unknown", qmax=1.0, **bounds))
+    assert tabular.changes_where_trained(
+        ExplorationModel(counts, "unvisitedstates", n=1.0, **bounds)
+    )
+    assert not tabular.changes_where_trained(
+        ExplorationModel(counts, "variancenovelty", n=1.0, **bounds)
+    )
+    assert not tabular.changes_where_trained(FactoredModel(desc, learner="c45", seed=0))
+    assert not tabular.changes_where_trained(FunctionModel(chain_step))

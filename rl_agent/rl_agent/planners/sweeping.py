@@ -3,29 +3,83 @@
 from __future__ import annotations
 
 import heapq
-import time
 
+import numba
 import numpy as np
 
 from rl_agent.planners.base import Discretizer
-from rl_agent.planners.tabular import TabularPlanner, Transitions, expected_max, value_sweeps
+from rl_agent.planners.tabular import TabularPlanner, Transitions, backup
 from rl_common.seeding import SeedLike
 
 #: A Q change larger than this puts the state on the queue.
 THRESHOLD = 0.01
-#: Updates between two looks at the clock.
-_CLOCK_EVERY = 256
+
+
+@numba.njit(cache=True, nogil=True)
+def _sweep(t, q, mark, pending, gamma, threshold, budget):
+    """Back up the marked states, then the predecessors of the queued ones, largest first.
+
+    ``pending[s]`` is the change that queued ``s`` (0: not queued); it carries the queue
+    from one call to the next. Every action of each marked state is backed up first (all
+    of them, whatever the budget); a state whose Q changes by more than ``threshold``
+    is queued by that change. Then, while the queue is not empty and fewer than ``budget``
+    backups ran, the state with the largest change is taken off and every row leading to
+    it is backed up, queueing its state likewise.
+
+    Returns the backups run, twice (they are this algorithm's loops), and whether the
+    queue ran empty (converged).
+    """
+    num_actions = q.shape[1]
+    updates = 0
+    heap = [(0.0, np.int64(0))]
+    heap.pop()
+    for i in range(t.active.size):
+        s = t.active[i]
+        if mark[s]:
+            mark[s] = False
+            change = 0.0
+            for a in range(num_actions):
+                new = backup(t, q, gamma, s * num_actions + a)
+                change = max(change, abs(new - q[s, a]))
+                q[s, a] = new
+            updates += num_actions
+            if change > threshold and change > pending[s]:
+                pending[s] = change
+        if pending[s] > 0.0:
+            heap.append((-pending[s], s))
+    heapq.heapify(heap)
+    while len(heap) > 0:
+        neg, s = heapq.heappop(heap)
+        if pending[s] != -neg:
+            continue
+        pending[s] = 0.0
+        for k in range(t.pred_ptr[s], t.pred_ptr[s + 1]):
+            if updates >= budget:
+                pending[s] = max(pending[s], -neg)
+                return updates, updates, False
+            row = t.pred_rows[k]
+            p, a = row // num_actions, row % num_actions
+            new = backup(t, q, gamma, row)
+            change = abs(new - q[p, a])
+            q[p, a] = new
+            updates += 1
+            if change > threshold and change > pending[p]:
+                pending[p] = change
+                heapq.heappush(heap, (-change, p))
+    return updates, updates, True
 
 
 class PrioritizedSweeping(TabularPlanner):
     """Prioritized sweeping: back up the predecessors of the states whose values changed.
 
-    Each planning call first backs up every (state, action) once; the states whose Q
-    changed by more than 0.01 go on a queue by the size of the change. The state with the
-    largest change is taken off, and every (state, action) predicted to lead to it is backed
-    up; those that change by more than 0.01 put their state on the queue. Planning stops
-    when the queue is empty, after ``max_updates`` backups (the first full pass always runs)
-    or after ``max_time`` seconds.
+    Each planning call first backs up every action of the states whose predictions
+    changed or that joined the planned set (every state on the first call); the states
+    whose Q changed by more than 0.01 go on a queue by the size of the change. The state
+    with the largest change is taken off, and every (state, action) predicted to lead to it
+    is backed up; those that change by more than 0.01 put their state on the queue.
+    Planning stops when the queue is empty, after ``max_updates`` backups (the first backups
+    of the changed states always run) or after ``max_time`` seconds; the queue left then is
+    taken up by the next call. Values start from the last call's.
 
     Args:
         num_actions: number of discrete actions.
@@ -71,47 +125,18 @@ class PrioritizedSweeping(TabularPlanner):
             raise ValueError(f"threshold must be > 0, got {threshold}")
         self.max_updates = int(max_updates)
         self.threshold = float(threshold)
+        self._pending = np.zeros(0)
 
-    def _solve(self, transitions: Transitions, deadline: float) -> tuple[int, bool]:
-        t = transitions
-        q = self._q
-        nact = self.num_actions
-        if t.active.size == 0:
-            return 0, True
-        if time.perf_counter() > deadline:
-            return 0, False
-        predecessors: dict[int, list[int]] = {}
-        for row in range(t.active.size * nact):
-            for nid in set(t.next_ids[t.ptr[row] : t.ptr[row + 1]].tolist()):
-                predecessors.setdefault(nid, []).append(row)
-        before = q[t.active].copy()
-        value_sweeps(q, t.active, t.ptr, t.next_ids, t.probs, t.rewards, self.gamma, 1, 0.0)
-        changes = np.abs(q[t.active] - before).max(axis=1)
-        updates = t.active.size * nact
-        queued: dict[int, float] = {}
-        heap: list[tuple[float, int]] = []
-        for sid, change in zip(t.active.tolist(), changes.tolist(), strict=True):
-            if change > self.threshold:
-                queued[sid] = change
-                heap.append((-change, sid))
-        heapq.heapify(heap)
-        while heap:
-            neg, sid = heapq.heappop(heap)
-            if queued.get(sid) != -neg:
-                continue
-            del queued[sid]
-            for row in predecessors.get(sid, ()):
-                if updates >= self.max_updates:
-                    return updates, False
-                i, a = divmod(row, nact)
-                pid = int(t.active[i])
-                new = t.rewards[row] + self.gamma * expected_max(q, t.ptr, t.next_ids, t.probs, row)
-                change = abs(new - q[pid, a])
-                q[pid, a] = new
-                updates += 1
-                if change > self.threshold and change > queued.get(pid, 0.0):
-                    queued[pid] = change
-                    heapq.heappush(heap, (-change, pid))
-                if updates % _CLOCK_EVERY == 0 and time.perf_counter() > deadline:
-                    return updates, False
-        return updates, True
+    def _solve(self, transitions: Transitions, deadline: float) -> tuple[int, int, bool]:
+        if self._pending.size < self._q.shape[0]:
+            grown = np.zeros(self._q.shape[0])
+            grown[: self._pending.size] = self._pending
+            self._pending = grown
+
+        def step(n: int) -> tuple[int, int, bool]:
+            done, updates, converged = _sweep(
+                transitions, self._q, self._mark, self._pending, self.gamma, self.threshold, n
+            )
+            return int(done), int(updates), bool(converged)
+
+        return self._iterate(step, self.max_updates, deadline)

@@ -12,9 +12,14 @@ from rl_common.seeding import SeedLike
 class ValueIteration(TabularPlanner):
     """In-place (Gauss-Seidel) value iteration, re-run after every model change.
 
-    Sweeps run until no Q value changes by more than 1e-4, for at most ``max_loops`` sweeps
-    and ``max_time`` seconds per planning call, so that values that never settle (gamma 1
-    on a rewarding cycle, say) cannot keep it running (the original had no time cap).
+    Each sweep backs up the states that may have changed: on the first plan every state,
+    later the states whose predictions changed or that joined the planned set, and the
+    predecessors of any state whose value moved by more than 1e-4 (changes too small to
+    pass on add up until they are not). Values start from the last plan's. Sweeps run
+    until no state is left to back up, for at most ``max_loops`` sweeps and ``max_time``
+    seconds per planning call, so that values that never settle (gamma 1 on a rewarding
+    cycle, say) cannot keep it running (the original had no time cap); states left to back
+    up then are the first of the next call.
 
     Args:
         num_actions: number of discrete actions.
@@ -55,21 +60,11 @@ class ValueIteration(TabularPlanner):
             raise ValueError(f"max_loops must be >= 1, got {max_loops}")
         self.max_loops = int(max_loops)
 
-    def _solve(self, transitions: Transitions, deadline: float) -> tuple[int, bool]:
-        t = transitions
-
-        def sweep(n: int) -> tuple[int, bool]:
-            err, done = value_sweeps(
-                self._q,
-                t.active,
-                t.ptr,
-                t.next_ids,
-                t.probs,
-                t.rewards,
-                self.gamma,
-                n,
-                CONVERGENCE,
+    def _solve(self, transitions: Transitions, deadline: float) -> tuple[int, int, bool]:
+        def sweep(n: int) -> tuple[int, int, bool]:
+            done, updates, converged = value_sweeps(
+                transitions, self._q, self._mark, self._drift, self.gamma, n, CONVERGENCE
             )
-            return int(done), bool(err < CONVERGENCE)
+            return int(done), int(updates), bool(converged)
 
         return self._iterate(sweep, self.max_loops, deadline)
