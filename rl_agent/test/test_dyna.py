@@ -72,7 +72,9 @@ def test_save_load_round_trip_keeps_the_model(tmp_path):
     assert {k: other.q.row(k).tolist() for k in other.q} == {
         k: agent.q.row(k).tolist() for k in agent.q
     }
-    assert other._pairs == agent._pairs and other._model == agent._model
+    saved, loaded = agent._extra(), other._extra()
+    assert saved.keys() == loaded.keys()
+    assert all(np.array_equal(saved[name], loaded[name]) for name in saved)
     agent.rng, other.rng = np.random.default_rng(0), np.random.default_rng(0)
     agent.plan()
     other.plan()
@@ -87,7 +89,7 @@ def test_load_q_only_file_and_malformed_model(tmp_path):
     learner.save(tmp_path / "q.npz")
     agent = Dyna(CHAIN, seed=0)
     agent.load(tmp_path / "q.npz")
-    assert agent._pairs == [] and len(agent.q) == len(learner.q)
+    assert agent.pairs_tried == 0 and len(agent.q) == len(learner.q)
 
     chain_episode(agent)
     agent.save(tmp_path / "d.npz")

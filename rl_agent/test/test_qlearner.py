@@ -4,8 +4,16 @@ import numpy as np
 import pytest
 
 from conftest import CHAIN, chain_episode, greedy_chain, taxi_rewards
+from rl_agent.agents import qtable
 from rl_agent.agents.qlearner import QLearner
-from rl_agent.agents.qtable import QTable, argmax_random, load_qtable, save_qtable
+from rl_agent.agents.qtable import (
+    QTable,
+    Uniforms,
+    argmax_random,
+    epsilon_greedy,
+    load_qtable,
+    save_qtable,
+)
 from rl_common import Experience
 from rl_env.envs.taxi import Taxi
 
@@ -68,6 +76,47 @@ def test_random_tie_break():
     picks = {argmax_random(np.array([1.0, 3.0, 3.0, 0.0, 3.0]), rng) for _ in range(100)}
     assert picks == {1, 2, 4}
     assert argmax_random(np.array([0.0, 2.0]), rng) == 1
+
+
+def test_epsilon_greedy_from_one_draw():
+    q = np.array([[1.0, 3.0, 3.0, 0.0]])
+    grid = (np.arange(1000) + 0.5) / 1000  # midpoints: no draw on a boundary
+    picks = np.array([epsilon_greedy(q, 0, 0.2, u) for u in grid])
+    # u < 0.2: each action for a fifth of that range; otherwise the tied maxima, half each
+    explore, exploit = picks[grid < 0.2], picks[grid >= 0.2]
+    assert np.bincount(explore, minlength=4).tolist() == [50, 50, 50, 50]
+    assert np.bincount(exploit, minlength=4).tolist() == [0, 400, 400, 0]
+    assert epsilon_greedy(q, 0, 0.0, 0.999999) == 2
+    assert epsilon_greedy(q, 0, 1.0, 0.999999) == 3
+
+
+def test_uniform_draws_come_from_the_agent_stream():
+    draws = Uniforms(np.random.default_rng(5))
+    assert [draws.draw() for _ in range(300)] == np.random.default_rng(5).random(512)[
+        :300
+    ].tolist()
+
+
+def test_a_state_is_checked_once_when_new_and_not_when_known(monkeypatch):
+    checks, check = [], qtable.as_state
+
+    def counting(state, name="state"):
+        checks.append(name)
+        return check(state, name)
+
+    monkeypatch.setattr(qtable, "as_state", counting)
+    agent = QLearner(CHAIN, seed=0)
+    agent.first_action(np.array([0.0]))
+    agent.next_action(0.0, np.array([1.0]))
+    assert len(checks) == 2  # two new states
+    agent.next_action(0.0, np.array([0.0]))
+    agent.next_action(0.0, [1.0])  # a list is checked, then found
+    assert len(checks) == 3 and len(agent.q) == 2
+    for bad in (np.array([np.nan]), np.array([0.0, 1.0]), np.zeros((1, 1)), "x"):
+        with pytest.raises(ValueError):
+            agent.next_action(0.0, bad)
+    with pytest.raises(ValueError, match="out of range"):
+        agent.seed_with([Experience(np.array([0.0]), 2, 0.0, np.array([1.0]), False)])
 
 
 def test_save_load_round_trip(tmp_path):

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from rl_agent.agents.qtable import StateKey, TabularQAgent, state_key
+from rl_agent.agents.qtable import TabularQAgent, q_step, q_update
 from rl_common import EnvDescription, Experience
 from rl_common.seeding import SeedLike
 
@@ -45,51 +45,47 @@ class QLearner(TabularQAgent):
             initialvalue=initialvalue,
             seed=seed,
         )
-        self._last: tuple[StateKey, int] | None = None
 
-    def target(self, reward: float, next_key: StateKey | None) -> float:
-        """Return ``reward + gamma * max Q(next)``, or ``reward`` if ``next_key`` is None."""
-        if next_key is None:
-            return float(reward)
-        return float(reward) + self.gamma * float(self.q.row(next_key).max())
+    def learn(self, sid: int, action: int, reward: float, nxt: int) -> None:
+        """Move ``Q(sid, action)`` a step ``alpha`` toward the Q-learning target.
 
-    def learn(self, key: StateKey, action: int, reward: float, next_key: StateKey | None) -> None:
-        """Move ``Q(key, action)`` a step ``alpha`` toward the Q-learning target."""
-        target = self.target(reward, next_key)
-        row = self.q.row(key)
-        row[action] += self.alpha * (target - row[action])
+        ``nxt`` is the next state's row, or -1 at the end of the episode (target ``reward``).
+        """
+        q_update(self.q.values, sid, action, float(reward), nxt, self.alpha, self.gamma)
 
     def update(self, experience: Experience) -> None:
-        """Apply the Q-learning update for one experience."""
-        next_key = None if experience.terminal else state_key(experience.next_state)
-        self.learn(state_key(experience.state), experience.action, experience.reward, next_key)
+        """Apply the Q-learning update for one experience.
 
-    def _act(self, state: np.ndarray) -> int:
-        key, values = self.values(state)
-        action = self.choose(values)
-        self._last = (key, action)
+        Raises:
+            ValueError: if a state is invalid or the action is out of range.
+        """
+        sid, action, nxt = self.experience_indices(experience)
+        self.learn(sid, action, experience.reward, nxt)
+
+    def _act(self, sid: int) -> int:
+        action = self.choose(sid)
+        self._last = (sid, action)
         return action
-
-    def _previous(self) -> tuple[StateKey, int]:
-        if self._last is None:
-            raise RuntimeError("call first_action before next_action or last_action")
-        return self._last
 
     def first_action(self, state: np.ndarray) -> int:
         """Return an epsilon-greedy action for the start ``state``."""
-        return self._act(state)
+        return self._act(self.state_index(state))
 
     def next_action(self, reward: float, state: np.ndarray) -> int:
         """Update the previous action's value, then return an epsilon-greedy action."""
-        key, action = self._previous()
-        self.learn(key, action, reward, state_key(state))
-        return self._act(state)
+        prev, action = self._previous()
+        sid = self.state_index(state)
+        action = int(
+            q_step(
+                self.q.values, prev, action, float(reward), sid, self.alpha, self.gamma,
+                self.epsilon, self.uniforms.draw(),
+            )
+        )
+        self._last = (sid, action)
+        return action
 
     def last_action(self, reward: float) -> None:
         """Update the previous action's value toward the terminal target ``reward``."""
-        key, action = self._previous()
-        self.learn(key, action, reward, None)
-        self._last = None
-
-    def _restart(self) -> None:
+        prev, action = self._previous()
+        self.learn(prev, action, reward, -1)
         self._last = None

@@ -25,11 +25,13 @@ from collections.abc import Iterator, Mapping, Sequence
 from pathlib import Path
 from typing import Any, ClassVar
 
+import numba
 import numpy as np
 
 from rl_agent.agents.files import read_archive, write_archive
 from rl_common import Agent, EnvDescription, Experience
 from rl_common.experience import as_state
+from rl_common.interfaces import check_action
 from rl_common.seeding import SeedLike, make_rng
 
 FORMAT = "texplore-qtable"
@@ -59,44 +61,129 @@ def argmax_random(values: np.ndarray, rng: np.random.Generator) -> int:
     return int(ties[rng.integers(ties.size)])
 
 
+@numba.njit(cache=True, nogil=True)
+def epsilon_greedy(q, s, epsilon, u):
+    """Return an epsilon-greedy action of row ``s`` from one uniform draw ``u`` in [0, 1).
+
+    ``u < epsilon`` picks the action ``floor(u / epsilon * num_actions)`` (uniform);
+    otherwise ``(u - epsilon) / (1 - epsilon)``, uniform too, picks among the maxima.
+    """
+    num_actions = q.shape[1]
+    if u < epsilon:
+        return min(int(u / epsilon * num_actions), num_actions - 1)
+    best = q[s].max()
+    ties = 0
+    for a in range(num_actions):
+        if q[s, a] == best:
+            ties += 1
+    pick = min(int((u - epsilon) / (1.0 - epsilon) * ties), ties - 1)
+    for a in range(num_actions):
+        if q[s, a] == best:
+            if pick == 0:
+                return a
+            pick -= 1
+    return num_actions - 1
+
+
+@numba.njit(cache=True, nogil=True)
+def q_update(q, s, a, reward, nxt, alpha, gamma):
+    """Move ``Q(s, a)`` a step ``alpha`` toward ``reward + gamma * max Q(nxt)``.
+
+    ``nxt`` < 0 is the end of the episode: the target is ``reward``.
+    """
+    target = reward
+    if nxt >= 0:
+        target += gamma * q[nxt].max()
+    q[s, a] += alpha * (target - q[s, a])
+
+
+@numba.njit(cache=True, nogil=True)
+def q_step(q, s, a, reward, nxt, alpha, gamma, epsilon, u):
+    """Apply :func:`q_update` to ``(s, a)``, then return :func:`epsilon_greedy` in ``nxt``."""
+    q_update(q, s, a, reward, nxt, alpha, gamma)
+    return epsilon_greedy(q, nxt, epsilon, u)
+
+
+class Uniforms:
+    """Uniform draws in [0, 1) from a generator, taken from it 256 at a time.
+
+    One ``Generator.random()`` call costs about as much as a whole Q-learning step; a draw
+    from the block costs a list pop.
+    """
+
+    def __init__(self, rng: np.random.Generator) -> None:
+        self.rng = rng
+        self._block: list[float] = []
+
+    def draw(self) -> float:
+        """Return the next uniform draw."""
+        if not self._block:
+            self._block = self.rng.random(256).tolist()[::-1]
+        return self._block.pop()
+
+
 class QTable:
-    """Action values by exact state, each new state starting at ``initial_value``."""
+    """Action values by exact state, each new state starting at ``initial_value``.
+
+    The values live in one array, a row per state in the order the states were added
+    (:attr:`values`); the array is replaced by a larger one as states are added, so rows
+    and views of it are valid until the next state is added.
+    """
 
     def __init__(self, num_actions: int, initial_value: float = 0.0) -> None:
         self.num_actions = int(num_actions)
         self.initial_value = float(initial_value)
-        self._rows: dict[StateKey, np.ndarray] = {}
+        #: row of each state.
+        self.ids: dict[StateKey, int] = {}
+        #: the state of each row.
+        self.keys: list[StateKey] = []
+        self._values = np.empty((64, self.num_actions))
 
     def __len__(self) -> int:
-        return len(self._rows)
+        return len(self.keys)
 
     def __iter__(self) -> Iterator[StateKey]:
-        return iter(self._rows)
+        return iter(self.keys)
+
+    @property
+    def values(self) -> np.ndarray:
+        """The value array: row ``index(key)`` holds ``key``'s values (rows beyond are unused)."""
+        return self._values
+
+    def index(self, key: StateKey) -> int:
+        """Return the row of ``key``, adding the state (at the initial value) if new."""
+        sid = self.ids.get(key)
+        if sid is None:
+            sid = len(self.keys)
+            if sid == self._values.shape[0]:
+                grown = np.empty((2 * sid, self.num_actions))
+                grown[:sid] = self._values
+                self._values = grown
+            self._values[sid] = self.initial_value
+            self.ids[key] = sid
+            self.keys.append(key)
+        return sid
 
     def row(self, key: StateKey) -> np.ndarray:
         """Return the (mutable) action values of ``key``, adding the state if new."""
-        values = self._rows.get(key)
-        if values is None:
-            values = np.full(self.num_actions, self.initial_value)
-            self._rows[key] = values
-        return values
+        return self._values[self.index(key)]
 
     def peek(self, key: StateKey) -> np.ndarray | None:
         """Return the action values of ``key`` without adding it, or None if unseen."""
-        return self._rows.get(key)
+        sid = self.ids.get(key)
+        return None if sid is None else self._values[sid]
 
     def to_arrays(self, num_features: int) -> tuple[np.ndarray, np.ndarray]:
         """Return ``(states, q)`` arrays in insertion order (see the module docstring)."""
-        states = np.array(list(self._rows), dtype=np.float64).reshape(-1, num_features)
-        q = np.array(list(self._rows.values()), dtype=np.float64).reshape(-1, self.num_actions)
-        return states, q
+        states = np.array(self.keys, dtype=np.float64).reshape(-1, num_features)
+        return states, self._values[: len(self.keys)].copy()
 
     @classmethod
     def from_arrays(cls, states: np.ndarray, q: np.ndarray, initial_value: float) -> QTable:
         """Return a table holding row ``q[i]`` for state ``states[i]``."""
         table = cls(q.shape[1], initial_value)
         for state, values in zip(states, q, strict=True):
-            table._rows[tuple(state.tolist())] = values.copy()
+            table._values[table.index(tuple(state.tolist()))] = values
         return table
 
 
@@ -206,7 +293,10 @@ class TabularQAgent(Agent):
         self.initialvalue = float(initialvalue)
         self.seed = seed
         self.rng = make_rng(seed)
+        self.uniforms = Uniforms(self.rng)
         self.q = QTable(self.num_actions, self.initialvalue)
+        #: the row and action of the last step (None between episodes).
+        self._last: tuple[int, int] | None = None
 
     def options(self) -> dict[str, Any]:
         """Return the agent's options as JSON-ready scalars (a Generator seed as None)."""
@@ -219,16 +309,52 @@ class TabularQAgent(Agent):
             "seed": seed,
         }
 
-    def values(self, state: object) -> tuple[StateKey, np.ndarray]:
-        """Return the key of ``state`` and its (mutable) action values."""
-        key = state_key(state)
-        return key, self.q.row(key)
+    def state_index(self, state: object) -> int:
+        """Return the Q-table row of ``state``, adding the state if new.
 
-    def choose(self, values: np.ndarray) -> int:
-        """Return an epsilon-greedy action for ``values``, ties broken at random."""
-        if self.rng.random() < self.epsilon:
-            return int(self.rng.integers(self.num_actions))
-        return argmax_random(values, self.rng)
+        A state already in the table is found by its values alone; a new one is checked
+        first (the one check of a state per step).
+
+        Raises:
+            ValueError: if a new state is not a flat sequence of finite numbers, one per
+                feature.
+        """
+        try:
+            sid = self.q.ids.get(tuple(state.tolist()))  # type: ignore[attr-defined]
+        except (AttributeError, TypeError):
+            sid = None
+        if sid is None:
+            key = state_key(state)
+            if len(key) != self.description.num_states:
+                raise ValueError(
+                    f"state must have {self.description.num_states} features, got {len(key)}"
+                )
+            sid = self.q.index(key)
+        return sid
+
+    def choose(self, sid: int) -> int:
+        """Return an epsilon-greedy action in row ``sid``, ties broken at random.
+
+        One uniform draw of the agent's stream decides both (see :func:`epsilon_greedy`).
+        """
+        return int(epsilon_greedy(self.q.values, sid, self.epsilon, self.uniforms.draw()))
+
+    def experience_indices(self, experience: Experience) -> tuple[int, int, int]:
+        """Return the experience's state row, action and next state row (-1 if terminal).
+
+        Raises:
+            ValueError: if a state is invalid or the action is out of range.
+        """
+        action = check_action(experience.action, self.num_actions)
+        sid = self.state_index(experience.state)
+        nxt = -1 if experience.terminal else self.state_index(experience.next_state)
+        return sid, action, nxt
+
+    def _previous(self) -> tuple[int, int]:
+        """Return the row and action of the last step."""
+        if self._last is None:
+            raise RuntimeError("call first_action before next_action or last_action")
+        return self._last
 
     @abstractmethod
     def update(self, experience: Experience) -> None:
@@ -243,8 +369,8 @@ class TabularQAgent(Agent):
         """Return arrays saved beside the Q table (none by default)."""
         return {}
 
-    def _load_extra(self, extra: dict[str, np.ndarray], where: str) -> None:
-        """Restore what :meth:`_extra` saved (nothing by default)."""
+    def _load_extra(self, extra: dict[str, np.ndarray], where: str, table: QTable) -> None:
+        """Restore what :meth:`_extra` saved (nothing by default) beside the loaded ``table``."""
 
     def save(self, path: str | Path) -> None:
         """Write the Q table (and any extra learned state) to ``path`` as npz."""
@@ -267,10 +393,11 @@ class TabularQAgent(Agent):
         table, _, extra = load_qtable(
             path, num_actions=self.num_actions, num_features=self.description.num_states
         )
-        self._load_extra(extra, str(path))
         table.initial_value = self.initialvalue
+        self._load_extra(extra, str(path), table)
         self.q = table
         self._restart()
 
     def _restart(self) -> None:
         """Forget the current episode (called after :meth:`load`)."""
+        self._last = None
