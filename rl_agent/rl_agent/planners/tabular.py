@@ -183,10 +183,12 @@ def value_sweeps(t, q, mark, drift, gamma, sweeps, tol):
 
 
 @numba.njit(cache=True, nogil=True)
-def _distances(start, size, next_ids, real, full, num_states, num_actions, horizon):
+def _distances(start, size, next_ids, real, queried, far, num_states, num_actions, horizon):
     """Breadth-first steps from the real states (UNREACHED if none reaches a state).
 
-    Only the rows of fully queried states (``full``) closer than ``horizon`` are followed.
+    Only the rows of fully queried states (queried, not far) closer than ``horizon`` are
+    followed. Returns the steps and the reached states still to be asked: never queried, or
+    queried as far when they are not (or the other way round).
     """
     steps = np.full(num_states, UNREACHED, dtype=np.int64)
     queue = np.empty(num_states, dtype=np.int64)
@@ -200,7 +202,7 @@ def _distances(start, size, next_ids, real, full, num_states, num_actions, horiz
     while head < tail:
         s = queue[head]
         head += 1
-        if not full[s] or steps[s] >= horizon:
+        if not queried[s] or far[s] or steps[s] >= horizon:
             continue
         for row in range(s * num_actions, (s + 1) * num_actions):
             for k in range(start[row], start[row] + size[row]):
@@ -209,7 +211,43 @@ def _distances(start, size, next_ids, real, full, num_states, num_actions, horiz
                     steps[n] = steps[s] + 1
                     queue[tail] = n
                     tail += 1
-    return steps
+    todo = np.empty(tail, dtype=np.int64)
+    count = 0
+    for i in range(tail):
+        s = queue[i]
+        if not queried[s] or far[s] != (steps[s] >= horizon):
+            todo[count] = s
+            count += 1
+    return steps, todo[:count]
+
+
+@numba.njit(cache=True, nogil=True)
+def _activate(steps, queried, active, mark):
+    """Flag the reached, queried states as active (marking the newly active); return them."""
+    ids = np.empty(steps.size, dtype=np.int64)
+    count = 0
+    for s in range(steps.size):
+        now = steps[s] != UNREACHED and queried[s]
+        if now and not active[s]:
+            mark[s] = True
+        active[s] = now
+        if now:
+            ids[count] = s
+            count += 1
+    return ids[:count]
+
+
+@numba.njit(cache=True, nogil=True)
+def _best(q, sid, tol):
+    """Return the number of actions of row ``sid`` within ``tol`` of its max, and the first."""
+    top = q[sid].max()
+    count, first = 0, -1
+    for a in range(q.shape[1]):
+        if q[sid, a] >= top - tol:
+            count += 1
+            if first < 0:
+                first = a
+    return count, first
 
 
 @numba.njit(cache=True, nogil=True)
@@ -326,11 +364,10 @@ class TabularPlanner(Planner):
         capacity = 16
         self._q = np.empty((capacity, self.num_actions))
         #: per state: real; queried (its rows hold a prediction); rows written as a far
-        #: self-loop; prediction to be asked again; marked for a backup; drift; planned on.
+        #: self-loop; marked for a backup; drift; planned on.
         self._real = np.zeros(capacity, dtype=np.bool_)
         self._queried = np.zeros(capacity, dtype=np.bool_)
         self._far = np.zeros(capacity, dtype=np.bool_)
-        self._stale = np.zeros(capacity, dtype=np.bool_)
         self._mark = np.zeros(capacity, dtype=np.bool_)
         self._drift = np.zeros(capacity)
         self._active = np.zeros(capacity, dtype=np.bool_)
@@ -341,6 +378,11 @@ class TabularPlanner(Planner):
         self._next_ids = np.empty(4 * rows, dtype=np.int64)
         self._probs = np.empty(4 * rows)
         self._used = 0
+        #: states whose predictions are to be asked again.
+        self._stale: set[int] = set()
+        #: whether states, real flags or rows changed since the last planning problem.
+        self._changed = True
+        self._transitions: Transitions | None = None
         if type(self) not in TabularPlanner._compiled:
             TabularPlanner._compiled.add(type(self))
             self._compile()
@@ -361,17 +403,17 @@ class TabularPlanner(Planner):
         """Plan on ``model`` from now on (every state's prediction will be asked again)."""
         self.model = model
         self._local = changes_where_trained(model)
-        self._stale[:] = True
+        self._stale = set(range(self.num_states))
 
     def observe(self, experience: Experience) -> None:
         """Add the experience's state (and its next state, unless terminal) as real states.
 
         The state's predictions are asked again at the next :meth:`plan_on_new_model`.
         """
-        sid = self._add(self.key(experience.state), real=True)
-        self._stale[sid] = True
+        sid = self._add(self._key(experience.state), real=True)
+        self._stale.add(sid)
         if not experience.terminal:
-            self._add(self.key(experience.next_state), real=True)
+            self._add(self._key(experience.next_state), real=True)
 
     def plan_on_new_model(self) -> None:
         """Ask the model again where its predictions may have changed, and re-plan.
@@ -385,7 +427,7 @@ class TabularPlanner(Planner):
             RuntimeError: if no model was set.
         """
         if not self._local:
-            self._stale[:] = True
+            self._stale = set(range(self.num_states))
         self._plan()
 
     def best_action(self, state: np.ndarray, history: Sequence[int] = ()) -> int:
@@ -402,9 +444,11 @@ class TabularPlanner(Planner):
         if sid is None or not self._real[sid] or not self._queried[sid]:
             sid = self._add(key, real=True)
             self._plan()
+        count, first = _best(self._q, sid, TIE_TOLERANCE)
+        if count == 1:
+            return int(first)
         q = self._q[sid]
-        ties = np.flatnonzero(q >= q.max() - TIE_TOLERANCE)
-        return int(ties[0] if ties.size == 1 else self.rng.choice(ties))
+        return int(self.rng.choice(np.flatnonzero(q >= q.max() - TIE_TOLERANCE)))
 
     # Introspection.
 
@@ -424,8 +468,15 @@ class TabularPlanner(Planner):
         return None if sid is None else self._q[sid].copy()
 
     def key(self, state: np.ndarray) -> StateKey:
-        """Return the table key of ``state`` (its bin centre when discretised)."""
-        values = as_state(state)
+        """Return the table key of ``state`` (its bin centre when discretised).
+
+        Raises:
+            ValueError: if ``state`` is not a flat sequence of finite numbers.
+        """
+        return self._key(as_state(state))
+
+    def _key(self, values: np.ndarray) -> StateKey:
+        """Return the table key of a checked state (a flat, finite float array)."""
         if self.discretizer is not None:
             values = self.discretizer.snap(values)
         return tuple(values.tolist())
@@ -463,8 +514,11 @@ class TabularPlanner(Planner):
     def _add(self, key: StateKey, *, real: bool) -> int:
         sid = self._ids.get(key)
         if sid is not None:
-            self._real[sid] |= real
+            if real and not self._real[sid]:
+                self._real[sid] = True
+                self._changed = True
             return sid
+        self._changed = True
         sid = len(self._keys)
         if sid == self._q.shape[0]:
             self._grow_states()
@@ -483,7 +537,7 @@ class TabularPlanner(Planner):
             return out
 
         self._q = doubled(self._q)
-        for name in ("_real", "_queried", "_far", "_stale", "_mark", "_drift", "_active"):
+        for name in ("_real", "_queried", "_far", "_mark", "_drift", "_active"):
             setattr(self, name, doubled(getattr(self, name)))
         for name in ("_start", "_size", "_rewards"):
             setattr(self, name, doubled(getattr(self, name)))
@@ -514,9 +568,12 @@ class TabularPlanner(Planner):
                 rows.append((float(p.reward), [sid], [cont]))
                 continue
             next_states = np.asarray(p.next_states, dtype=np.float64)
+            if next_states.ndim != 2 or not np.isfinite(next_states).all():
+                raise ValueError(f"the model predicted next states that are not finite rows: "
+                                 f"{next_states.tolist()}")
             inside = self._in_range(next_states).tolist()
             ids = [
-                self._add(self.key(nxt), real=False) if ok else sid
+                self._add(self._key(nxt), real=False) if ok else sid
                 for nxt, ok in zip(next_states, inside, strict=True)
             ]
             probs = (cont * np.asarray(p.probs, dtype=np.float64)).tolist()
@@ -544,9 +601,10 @@ class TabularPlanner(Planner):
             self._used += len(ids)
         self._queried[sid] = True
         self._far[sid] = far
-        self._stale[sid] = False
+        self._stale.discard(sid)
         if changed:
             self._mark[sid] = True
+            self._changed = True
 
     def _make_room(self, need: int) -> None:
         """Drop the entries of rewritten rows, growing the arrays if still short of ``need``."""
@@ -556,6 +614,7 @@ class TabularPlanner(Planner):
         self._next_ids, self._probs, self._used = _compact(
             self._start, self._size, self._next_ids, self._probs, rows, capacity
         )
+        self._changed = True
 
     def _plan(self) -> None:
         if self.model is None:
@@ -578,38 +637,36 @@ class TabularPlanner(Planner):
         Asks the model again for the stale states, then, until nothing changes, for every
         state within reach that has no prediction or whose far status changed. States
         queries could not reach before the deadline stay out of planning (or, if stale,
-        keep their previous prediction until the next call).
+        keep their previous prediction until the next call). The problem is built again
+        only if states, real states or rows changed.
         """
-        n = len(self._keys)
-        for sid in np.flatnonzero(self._stale[:n] & self._queried[:n]).tolist():
+        for sid in sorted(self._stale):
             if time.perf_counter() > deadline:
                 break
-            self._query(sid, bool(self._far[sid]))
+            if self._queried[sid]:
+                self._query(sid, bool(self._far[sid]))
+            else:  # asked for the first time below, if reached
+                self._stale.discard(sid)
+        if not self._changed and self._transitions is not None:
+            return self._transitions
         while True:
             n = len(self._keys)
-            full = self._queried[:n] & ~self._far[:n]
-            steps = _distances(
-                self._start, self._size, self._next_ids, self._real[:n], full, n,
-                self.num_actions, HORIZON,
+            steps, todo = _distances(
+                self._start, self._size, self._next_ids, self._real, self._queried, self._far,
+                n, self.num_actions, HORIZON,
             )
-            reached = steps != UNREACHED
-            far = steps >= HORIZON
-            todo = np.flatnonzero(reached & (~self._queried[:n] | (self._far[:n] != far)))
             if todo.size == 0 or time.perf_counter() > deadline:
                 break
             for sid in todo.tolist():
                 if time.perf_counter() > deadline:
                     break
-                self._query(sid, bool(far[sid]))
-        n = steps.size
-        active = reached & self._queried[:n]
-        self._mark[:n] |= active & ~self._active[:n]
-        self._active[:n] = active
-        ids = np.flatnonzero(active)
+                self._query(sid, bool(steps[sid] >= HORIZON))
+        ids = _activate(steps, self._queried, self._active, self._mark)
         pred_ptr, pred_rows = _predecessors(
             ids, self._start, self._size, self._next_ids, self._q.shape[0], self.num_actions
         )
-        return Transitions(
+        self._changed = bool(todo.size)  # states left unqueried at the deadline
+        self._transitions = Transitions(
             active=ids,
             start=self._start,
             size=self._size,
@@ -619,3 +676,4 @@ class TabularPlanner(Planner):
             pred_ptr=pred_ptr,
             pred_rows=pred_rows,
         )
+        return self._transitions
