@@ -1,4 +1,5 @@
-import time
+import dataclasses
+import itertools
 
 import numpy as np
 import pytest
@@ -7,7 +8,7 @@ from conftest import taxi_optimal_steps
 from rl_agent.models.factored import FactoredModel
 from rl_agent.models.model import Model, Prediction
 from rl_agent.planners.base import Discretizer
-from rl_agent.planners.uct import MIN_VISITS, UCT, _make_key
+from rl_agent.planners.uct import MIN_VISITS, UCT, _hash, _rehash, _snap
 from rl_env.envs.taxi import Taxi
 
 GAMMA = 0.9
@@ -99,6 +100,56 @@ def test_predictions_cached_per_node_and_refreshed_after_model_change():
     assert model.queries == 16
 
 
+def test_unchanged_generation_asks_nothing_and_a_new_one_is_seen_by_the_next_rollout():
+    model = Chain()
+    for a in range(2):  # both actions of state 3 reach the goal and pay 10
+        model.table[3, a] = dataclasses.replace(model.table[3, a], reward=10.0)
+    uct = planner(model, 300)
+    root = np.array([3.0])
+    uct.best_action(root)
+    asked = model.queries
+    assert asked == uct.stats.queries == 2
+    before = uct.q_values(root)
+    assert before.min() > 9.0
+    for a in range(2):  # the model changes: state 3 now costs 10
+        model.table[3, a] = dataclasses.replace(model.table[3, a], reward=-10.0)
+    uct.max_rollouts = 1
+    uct.best_action(root)  # same generation: the cached predictions are used
+    assert model.queries == asked
+    assert (uct.q_values(root) > 9.0).all()
+    uct.plan_on_new_model()
+    assert uct.stats.generation == 2  # set_model was the first
+    uct.best_action(root)  # one rollout of one step, through the changed prediction
+    assert model.queries == asked + 1 == uct.stats.queries
+    after = uct.q_values(root)
+    changed = np.flatnonzero(after != before)
+    assert changed.size == 1 and after[changed[0]] < 0.0
+
+
+def test_lazy_caps_give_the_eager_caps():
+    lazy, eager = (planner(Chain(noisy=True), 2000, seed=3) for _ in range(2))
+    for uct in (lazy, eager):
+        uct.best_action(np.array([0.0]))
+        uct.best_action(np.array([1.0]))
+    counts = {tuple(n): eager.counts(n) for n in eager.nodes}
+    assert max(v for v, _ in counts.values()) > MIN_VISITS * 2
+    for uct in (lazy, eager):
+        uct.plan_on_new_model()
+    for node, (visits, acts) in counts.items():  # reading the counts caps them now
+        capped_visits, capped_acts = eager.counts(np.array(node))
+        assert capped_visits == min(visits, MIN_VISITS * 2)
+        assert capped_acts.tolist() == np.minimum(acts, MIN_VISITS).tolist()
+    for uct in (lazy, eager):  # the lazy planner caps each node at its first touch
+        uct.best_action(np.array([2.0]))
+        uct.plan_on_new_model()
+        uct.plan_on_new_model()
+        uct.best_action(np.array([0.0]))
+    for node in eager.nodes:
+        assert lazy.counts(node)[0] == eager.counts(node)[0]
+        assert lazy.counts(node)[1].tolist() == eager.counts(node)[1].tolist()
+        assert lazy.q_values(node).tolist() == eager.q_values(node).tolist()
+
+
 def test_visit_caps_after_plan_on_new_model():
     uct = planner(Chain(), 2000)
     uct.best_action(np.array([0.0]))
@@ -125,13 +176,51 @@ def test_rollout_cap_and_time_budget_respected():
     uct = planner(Chain(), 50)
     uct.best_action(np.array([0.0]))
     assert uct.last_rollouts == 50
-    uct = UCT(2, gamma=GAMMA, max_time=0.05, max_rollouts=10**9, seed=0)
+    # a stub clock that advances 0.25 s per reading: the first rollout "takes" 0.25 s, so
+    # the budget of 1 s runs one rollout per chunk and stops after the fourth
+    ticks = itertools.count()
+    uct = UCT(2, gamma=GAMMA, max_time=1.0, max_rollouts=10**9, seed=0,
+              clock=lambda: 0.25 * next(ticks))
     uct.set_model(Chain())
-    uct.best_action(np.array([0.0]))  # compiles if needed
-    start = time.perf_counter()
     uct.best_action(np.array([0.0]))
-    assert time.perf_counter() - start < 0.1
-    assert 0 < uct.last_rollouts < 10**9
+    assert uct.last_rollouts == 4
+    ticks = itertools.count()
+    uct.max_rollouts = 3  # the rollout cap binds before the clock
+    uct.best_action(np.array([0.0]))
+    assert uct.last_rollouts == 3
+    assert uct.stats.rollouts == 7
+
+
+def test_stats_count_the_search():
+    model = Chain(noisy=True)
+    uct = planner(model, 100)
+    for s in (0, 1):
+        uct.best_action(np.array([float(s)]))
+    stats = uct.stats
+    assert stats.rollouts == 200
+    assert stats.queries == model.queries == 8
+    assert stats.hits == stats.steps - stats.queries > 0
+    assert stats.value_nodes == stats.prediction_rows == len(uct.nodes) == 4
+    assert stats.evictions == 0 and stats.generation == 1
+
+
+@pytest.mark.parametrize("kind", ["integers", "halves", "random"])
+def test_hash_spreads_states_over_the_table(kind):
+    """Integer-valued, half-integer and random states: short probes, even home slots."""
+    grid = np.array(list(itertools.product(range(16), range(16), range(8), range(8))), float)
+    keys = {"integers": grid, "halves": grid / 2 - 3.0,
+            "random": np.random.default_rng(0).normal(size=grid.shape)}[kind]
+    n = len(keys)  # 16,384 keys in 32,768 slots
+    slots = np.full(2 * n, -1, dtype=np.int64)
+    _rehash(keys, n, slots)
+    mask = slots.size - 1
+    home = np.array([_hash(k, k.size) & mask for k in keys])
+    where = np.empty(n, dtype=np.int64)
+    where[slots[slots >= 0]] = np.flatnonzero(slots >= 0)
+    probe = (where - home) & mask
+    assert probe.max() < 40 and probe.mean() < 1.0  # ~0.5 expected at half load
+    per_block = np.bincount(home // 512, minlength=64)  # 256 expected per block
+    assert per_block.min() > 180 and per_block.max() < 340
 
 
 def test_history_nodes_hold_past_actions():
@@ -182,10 +271,8 @@ class Drift(Model):
 
 def test_continuous_state_tracked_inside_bins():
     d = Discretizer(np.array([0.0]), np.array([5.0]), 5)
-    key = np.empty(1)
-    for x in (0.0, 0.3, 2.99, 5.0):
-        _make_key(np.array([x]), np.zeros(0), d.min_state, d.width, d.bins.astype(float), key)
-        assert key[0] == d.snap(np.array([x]))[0]
+    for x in (0.0, 0.3, 2.99, 5.0, -1.0, 7.0):
+        assert _snap(x, d.min_state[0], d.width[0], d.bins[0]) == d.snap(np.array([x]))[0]
     model = Drift()
     uct = UCT(2, gamma=GAMMA, max_time=None, max_rollouts=300, discretizer=d, seed=0)
     uct.set_model(model)
@@ -247,3 +334,75 @@ def test_compiled_and_python_model_paths_agree(k, sweep):
         actions = [uct.best_action(root, history) for _ in range(3)]
         results.append((actions, uct.q_values(root, history).tolist(), uct.nodes.tolist()))
     assert results[0] == results[1]
+
+
+class Walk(Model):
+    """A walk on [0, 10] whose continuous positions make hundreds of nodes.
+
+    Action 0 quits (pays 1, ends). Action 1 steps forward by 0.31, 0.47 or 0.73 (costs
+    0.1); once at 3 or beyond it collects 10 and ends. From 0, walking is worth about 5.
+    """
+
+    def __init__(self):
+        self.queries = 0
+
+    def update(self, experiences):
+        return False
+
+    def query(self, state, action, history=()):
+        self.queries += 1
+        here = state[None, :].copy()
+        if action == 0:
+            return Prediction(here, np.ones(1), 1.0, 1.0, 1.0, True)
+        if state[0] >= 3.0:
+            return Prediction(here, np.ones(1), 10.0, 1.0, 1.0, True)
+        steps = state[0] + np.array([[0.31], [0.47], [0.73]])
+        return Prediction(steps, np.array([0.3, 0.4, 0.3]), -0.1, 0.0, 1.0, True)
+
+    def copy(self):
+        return self
+
+
+def walker(cap, seed=0, rollouts=3000):
+    uct = UCT(2, gamma=0.9, max_depth=20, max_time=None, max_rollouts=rollouts,
+              max_nodes=cap, seed=seed)
+    uct.set_model(Walk())
+    return uct
+
+
+def test_node_cap_bounds_the_tables_and_keeps_the_recent_nodes():
+    free = walker(0)
+    roots = [np.array([x]) for x in (0.0, 0.2, 1.0)]
+    for root in roots:
+        free.best_action(root)
+    assert free.stats.value_nodes > 200 and free.stats.evictions == 0
+    uct = walker(64)
+    for root in roots:
+        uct.best_action(root)
+        uct.best_action(root)
+        stats = uct.stats
+        assert stats.evictions > 0
+        assert stats.value_nodes <= 64 and stats.prediction_rows <= 64
+        assert uct._values.keys.shape[0] == uct._preds.keys.shape[0] == 64
+        # the root, used by every rollout, survived every eviction: all 6000 visits counted
+        assert uct.counts(root)[0] == 1 + 6000
+    with pytest.raises(ValueError, match="max_nodes"):
+        walker(43)
+
+
+def test_tiny_cap_still_finds_the_optimal_action():
+    for seed in range(3):
+        uct = walker(128, seed)  # under the 212 nodes that the search holds uncapped
+        actions = [uct.best_action(np.array([x])) for x in (0.0, 0.2, 1.0)]
+        assert actions == [1, 1, 1]
+        assert uct.stats.evictions > 0
+
+
+def test_same_seed_same_actions_with_evictions():
+    runs = []
+    for _ in range(2):
+        uct = walker(64, seed=5, rollouts=500)
+        actions = [uct.best_action(np.array([x])) for x in (0.0, 0.5, 1.3, 2.0)]
+        runs.append((actions, uct.stats, uct.nodes.tolist()))
+    assert runs[0] == runs[1]
+    assert runs[0][1].evictions > 0

@@ -16,19 +16,34 @@ tracks the true state: the model is asked at the nearest grid point, the predict
 added to the true state, and a next state outside the feature bounds leaves the state as
 it was.
 
-The rollouts run in one compiled function (:func:`_search`) over flat arrays: one
-open-addressing hash table maps value keys (the node's state, plus its history when
-delayed) to rows of the Q and count arrays, another maps prediction keys (state and
-history) to rows of cached predictions. For a :class:`FactoredModel` the compiled code
-asks the packed forests itself; for any other model it pauses when it lacks a prediction,
-Python asks the model, and the search resumes where it stopped (so the algorithm lives in
-one place).
+The rollouts run in one compiled function (:func:`_search`) over flat arrays grouped in
+named tables: :class:`Values` (a row per search node), :class:`Predictions` (a row per
+prediction key, the state and its history: the cached prediction of every action, whose
+outcomes live in one shared pool), :class:`Path` (the current rollout) and a
+:data:`COUNTERS` record (sizes, the paused rollout, statistics). Each table finds its rows
+through an open-addressing hash table whose hash mixes every bit of the key. For a
+:class:`FactoredModel` the compiled code asks the packed forests itself; for any other
+model it pauses when it lacks a prediction, Python asks the model, and the search resumes
+where it stopped (so the algorithm lives in one place).
+
+A model change costs O(1): :meth:`UCT.plan_on_new_model` increments a generation number.
+Every row remembers the generation it was last checked at; the first rollout that reaches
+it under a newer one drops its cached predictions (re-asked when needed) or caps its counts
+(visits at ``MIN_VISITS`` times the actions, each action at ``MIN_VISITS``), which gives
+the same counts as the release's capping of every node at every change.
+
+Memory is bounded: each table holds at most ``max_nodes`` rows. Every row carries the
+number of the rollout that last used it; a table that is full at the cap drops its least
+recently used half (rows compacted, hash table rebuilt in one pass), and the outcome pool,
+once full at its cap, drops the predictions of the least recently used half of the rows.
 """
 
 from __future__ import annotations
 
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from typing import NamedTuple
 
 import numba
 import numpy as np
@@ -43,14 +58,126 @@ from rl_common.seeding import SeedLike, make_rng
 MIN_VISITS = 10
 #: Root actions whose Q is within this of the best are tied (broken at random).
 TIE = 1e-4
+#: Bytes that the default ``max_nodes`` allows the value table, the prediction table and
+#: the outcome pool together.
+TABLE_BUDGET = 32 * 2**20
+#: The outcome pool's cap, in outcomes per prediction row of the cap.
+POOL_PER_ROW = 8
+#: Rows each table starts with.
+_FIRST_ROWS = 1024
+_HASH_SEED = np.uint64(0x9E3779B97F4A7C15)
 
 # Why _search returned.
-_DONE, _GROW, _NEED = 0, 1, 2
-# Slots of the search context ``ctx`` (kept between calls, so that a paused rollout
-# resumes where it stopped).
-(_ACTIVE, _DEPTH, _ROW, _ROLLOUTS, _ROWS, _POOL, _NEED_ROW, _NEED_ACT, _NEED_POOL, _VROW,
- _VROWS) = range(11)
-_CTX_SIZE = 11
+_DONE, _FULL_TABLE, _FULL_POOL, _NEED = 0, 1, 2, 3
+
+#: The search's counters, one record (kept between calls, so that a paused rollout
+#: resumes where it stopped).
+COUNTERS = np.dtype([
+    ("generation", np.int64),   # model version: rows checked at an older one are stale
+    ("clock", np.int64),        # rollouts started so far: the last-used stamp of rows
+    ("rollouts", np.int64),     # rollouts finished in the current best_action call
+    ("active", np.int64),       # 1 while a rollout is under way (paused or running)
+    ("depth", np.int64),        # the rollout's current depth
+    ("n_values", np.int64),     # rows in use
+    ("n_preds", np.int64),
+    ("pool_used", np.int64),    # outcome slots in use (current or stale)
+    ("need_row", np.int64),     # _NEED: the prediction row and action to ask the model for
+    ("need_act", np.int64),
+    ("need_pool", np.int64),    # _FULL_POOL: outcomes of the prediction that did not fit
+    ("total_rollouts", np.int64),
+    ("steps", np.int64),        # simulated transitions
+    ("queries", np.int64),      # predictions asked of the model (cache misses)
+    ("evictions", np.int64),
+])
+
+
+class Config(NamedTuple):
+    """The search's constants (the grid fields are unused without ``track``)."""
+
+    gamma: float
+    lam: float
+    c: float  # the exploration constant
+    max_depth: int
+    n_value: int  # length of a value key (state, then the history if delayed)
+    track: bool  # continuous: plan on grid points, track the true state within the bounds
+    lo: np.ndarray  # grid origin, step width and steps per feature (0: exact)
+    width: np.ndarray
+    bins: np.ndarray
+    lo_bound: np.ndarray
+    hi_bound: np.ndarray
+
+
+class Values(NamedTuple):
+    """The search nodes, one row each (``COUNTERS.n_values`` rows in use)."""
+
+    keys: np.ndarray  # (rows, n_value): the grid point, then (delayed) the k past actions
+    slots: np.ndarray  # hash table: slot -> row or -1; a power of 2, at least 2 x rows
+    q: np.ndarray  # (rows, actions)
+    visits: np.ndarray  # (rows,)
+    acts: np.ndarray  # (rows, actions)
+    onpath: np.ndarray  # (rows,): occurrences in the current rollout
+    checked: np.ndarray  # (rows,): generation at which the counts were last capped
+    used: np.ndarray  # (rows,): clock of the last rollout that reached the node
+
+
+class Predictions(NamedTuple):
+    """The cached predictions, a row per state and history (``n_preds`` rows in use)."""
+
+    keys: np.ndarray  # (rows, features + k): the grid point, then the k past actions (-1 none)
+    slots: np.ndarray  # hash table, as Values.slots
+    off: np.ndarray  # (rows, actions): first outcome in the pool, -1 if not asked
+    size: np.ndarray  # (rows, actions): number of outcomes
+    reward: np.ndarray  # (rows, actions)
+    terminal: np.ndarray  # (rows, actions): termination probability
+    checked: np.ndarray  # (rows,): generation the predictions were asked at
+    used: np.ndarray  # (rows,): clock of the last rollout that reached the row
+    pool_s: np.ndarray  # (pool, features): outcome states
+    pool_p: np.ndarray  # (pool,): outcome probabilities
+
+
+class Path(NamedTuple):
+    """The current rollout: per step the value row, action, reward and learning rate."""
+
+    row: np.ndarray
+    act: np.ndarray
+    reward: np.ndarray
+    lr: np.ndarray
+    x: np.ndarray  # the true state reached
+    h: np.ndarray  # the last k actions, oldest first (-1 none)
+
+
+_VALUE_ROWS = ("keys", "q", "visits", "acts", "onpath", "checked", "used")
+_PREDICTION_ROWS = ("keys", "off", "size", "reward", "terminal", "checked", "used")
+
+
+@dataclass(frozen=True)
+class SearchStats:
+    """Cumulative figures of a planner's search.
+
+    Attributes:
+        rollouts: rollouts finished.
+        steps: simulated transitions (rollout steps).
+        queries: predictions asked of the model (cache misses, re-asks after a model
+            change included).
+        hits: transitions simulated from a cached prediction.
+        value_nodes: search nodes held now.
+        prediction_rows: prediction rows held now.
+        evictions: times a table dropped its least recently used half, or the pool the
+            predictions of the least recently used half of its rows.
+        generation: model changes seen (by :meth:`UCT.plan_on_new_model` or
+            :meth:`UCT.set_model`).
+    """
+
+    rollouts: int
+    steps: int
+    queries: int
+    hits: int
+    value_nodes: int
+    prediction_rows: int
+    evictions: int
+    generation: int
+
+
 #: Stands in for the packed model when the model is asked from Python (same compiled types).
 _EMPTY_PACK = PackedModel(np.zeros(1, dtype=np.int64), np.zeros(1))
 
@@ -68,26 +195,41 @@ def _uniform(rng):
 
 
 @numba.njit(nogil=True, cache=True)
-def _hash(key):
+def _mix(x):
+    """Return the splitmix64 finaliser of ``x``: every input bit flips about half the output."""
+    x ^= x >> np.uint64(30)
+    x *= np.uint64(0xBF58476D1CE4E5B9)
+    x ^= x >> np.uint64(27)
+    x *= np.uint64(0x94D049BB133111EB)
+    x ^= x >> np.uint64(31)
+    return x
+
+
+@numba.njit(nogil=True, cache=True)
+def _hash(key, n):
+    """Return the hash of the float key ``key[:n]``: each word mixed in turn."""
     bits = key.view(np.uint64)
-    h = np.uint64(14695981039346656037)
-    for i in range(bits.size):
-        h = (h ^ bits[i]) * np.uint64(1099511628211)
-    h ^= h >> np.uint64(31)
+    h = _HASH_SEED
+    for i in range(n):
+        h = _mix(h ^ bits[i])
     return h
 
 
 @numba.njit(nogil=True, cache=True)
-def _find(keys, table, key):
-    """Return the row of ``key``, or ``-1 - slot`` of the empty slot where it belongs."""
-    mask = np.uint64(table.size - 1)
-    slot = _hash(key) & mask
+def _find(keys, slots, key, h):
+    """Return the row whose key is ``key[:keys.shape[1]]`` (hash ``h``), else ``-1 - slot``.
+
+    ``slot`` is the empty slot where the key belongs.
+    """
+    mask = np.uint64(slots.size - 1)
+    slot = h & mask
+    width = keys.shape[1]
     while True:
-        row = table[slot]
+        row = slots[slot]
         if row < 0:
             return -1 - np.int64(slot)
         same = True
-        for i in range(key.size):
+        for i in range(width):
             if keys[row, i] != key[i]:
                 same = False
                 break
@@ -97,209 +239,332 @@ def _find(keys, table, key):
 
 
 @numba.njit(nogil=True, cache=True)
-def _rehash(keys, n_rows, size):
-    """Return a hash table of ``size`` slots (a power of 2) over the first ``n_rows`` keys."""
-    table = np.full(size, -1, dtype=np.int64)
+def _find_key(keys, slots, key):
+    """Return the row of ``key``, or ``-1 - slot`` of the empty slot for it."""
+    return _find(keys, slots, key, _hash(key, key.size))
+
+
+@numba.njit(nogil=True, cache=True)
+def _rehash(keys, n_rows, slots):
+    """Fill the hash table ``slots`` (a power of 2 in size) with the first ``n_rows`` keys."""
+    slots[:] = -1
     for row in range(n_rows):
-        table[-1 - _find(keys, table, keys[row])] = row
-    return table
+        slots[-1 - _find_key(keys, slots, keys[row])] = row
 
 
 @numba.njit(nogil=True, cache=True)
-def _insert(key, keys, table, ctx, count):
-    """Return ``(row, new)``: the row of ``key``, added as row ``ctx[count]`` if it is new.
-
-    Room is checked before.
-    """
-    found = _find(keys, table, key)
-    if found >= 0:
-        return found, False
-    row = ctx[count]
-    ctx[count] += 1
-    table[-1 - found] = row
-    keys[row, :] = key
-    return row, True
+def _cap_counts(values, row, generation):
+    """Cap the counts of node ``row`` if a model change came since they were last capped."""
+    if values.checked[row] < generation:
+        values.checked[row] = generation
+        n_act = values.acts.shape[1]
+        values.visits[row] = min(values.visits[row], MIN_VISITS * n_act)
+        for a in range(n_act):
+            values.acts[row, a] = min(values.acts[row, a], MIN_VISITS)
 
 
 @numba.njit(nogil=True, cache=True)
-def _row_of(key, keys, table, pred_off, ctx):
-    """Return the prediction row of ``key``, adding an empty one if it is new."""
-    row, new = _insert(key, keys, table, ctx, _ROWS)
-    if new:
-        pred_off[row, :] = -1
+def _add_value_row(values, slot, key, c, rng):
+    """Add a fresh node keyed by the start of ``key`` in hash slot ``slot``; return its row."""
+    row = c.n_values
+    c.n_values += 1
+    values.slots[slot] = row
+    for i in range(values.keys.shape[1]):
+        values.keys[row, i] = key[i]
+    for a in range(values.q.shape[1]):
+        values.q[row, a] = 0.01 * _uniform(rng)
+        values.acts[row, a] = 1
+    values.visits[row] = 1
+    values.onpath[row] = 0
+    values.checked[row] = c.generation
     return row
 
 
 @numba.njit(nogil=True, cache=True)
-def _vrow_of(key, vkeys, vtable, q, visits, acts, ctx, rng):
-    """Return the value row of ``key``, adding a fresh node if it is new."""
-    row, new = _insert(key, vkeys, vtable, ctx, _VROWS)
-    if new:
-        for a in range(q.shape[1]):
-            q[row, a] = 0.01 * _uniform(rng)
-            acts[row, a] = 1
-        visits[row] = 1
+def _add_prediction_row(preds, slot, key, c):
+    """Add an empty prediction row for ``key`` in hash slot ``slot``; return the row."""
+    row = c.n_preds
+    c.n_preds += 1
+    preds.slots[slot] = row
+    preds.keys[row, :] = key
+    preds.off[row, :] = -1
+    preds.checked[row] = c.generation
     return row
 
 
 @numba.njit(nogil=True, cache=True)
-def _make_key(x, hist, lo, width, bins, key):
-    """Write the node key of true state ``x`` and history ``hist`` (grid points) into ``key``."""
+def _snap(value, lo, width, bins):
+    """Return the grid point nearest to ``value`` (``bins`` 0: ``value`` itself)."""
+    if bins > 0 and width > 0:
+        idx = np.floor((value - lo) / width + 0.5)  # as Discretizer.snap
+        value = lo + min(max(idx, 0.0), float(bins)) * width
+    return value + 0.0  # folds -0.0 into 0.0 for the hash
+
+
+@numba.njit(nogil=True, cache=True)
+def _make_key(x, hist, cfg, key):
+    """Write the key of true state ``x`` and history ``hist`` (the grid point) into ``key``."""
     n = x.size
     for f in range(n):
-        value = x[f]
-        if bins[f] > 0 and width[f] > 0:
-            idx = np.floor((value - lo[f]) / width[f] + 0.5)  # as Discretizer.snap
-            idx = min(max(idx, 0.0), float(bins[f]))
-            value = lo[f] + idx * width[f]
-        key[f] = value + 0.0  # folds -0.0 into 0.0 for the hash
+        key[f] = _snap(x[f], cfg.lo[f], cfg.width[f], cfg.bins[f])
     for j in range(hist.size):
         key[n + j] = hist[j]
 
 
 @numba.njit(nogil=True, cache=True)
-def _backup(path_row, path_act, path_r, path_lr, last, value, terminal, q, visits, acts,
-            onpath, gamma, lam):
+def _store(preds, row, a, states, probs, reward, terminal, c):
+    """Cache a prediction for ``(row, a)`` at the pool's end (room is checked before)."""
+    start = c.pool_used
+    m = probs.size
+    preds.pool_s[start : start + m] = states
+    preds.pool_p[start : start + m] = probs
+    preds.off[row, a], preds.size[row, a] = start, m
+    preds.reward[row, a], preds.terminal[row, a] = reward, terminal
+    c.pool_used = start + m
+    c.queries += 1
+
+
+@numba.njit(nogil=True, cache=True)
+def _ask_packed(model, preds, row, a, x_in, c):
+    """Ask the packed model for ``(row, a)`` and cache it; False if the pool lacks room."""
+    n_feat = preds.pool_s.shape[1]
+    k = preds.keys.shape[1] - n_feat
+    n_act = preds.off.shape[1]
+    x_in[:] = 0.0
+    x_in[:n_feat] = preds.keys[row, :n_feat]
+    for j in range(k):
+        past = int(preds.keys[row, n_feat + j])
+        if past >= 0:
+            x_in[n_feat + j * n_act + past] = 1.0
+    x_in[n_feat + k * n_act + a] = 1.0
+    states, probs, reward, terminal, _ = query_packed(model, x_in)
+    if c.pool_used + probs.size > preds.pool_p.size:
+        c.need_pool = probs.size
+        return False
+    _store(preds, row, a, states, probs, reward, terminal, c)
+    return True
+
+
+@numba.njit(nogil=True, cache=True)
+def _backup(cfg, values, path, last, value, terminal):
     """Back a rollout up from step ``last``; ``value`` is the leaf's max Q, else unused.
 
     A terminal last step always updates its Q; its passed-up value is mixed with max Q
     like every other first occurrence (the original passed the bare reward up, which with
     lambda < 1 undervalues states before a random termination).
     """
+    q, visits, acts, onpath = values.q, values.visits, values.acts, values.onpath
+    gamma, lam = cfg.gamma, cfg.lam
     i = last
     if terminal:
-        row, a = path_row[i], path_act[i]
-        q[row, a] += path_lr[i] * (path_r[i] - q[row, a])
+        row, a = path.row[i], path.act[i]
+        q[row, a] += path.lr[i] * (path.reward[i] - q[row, a])
         visits[row] += 1
         acts[row, a] += 1
-        value = path_r[i]
+        value = path.reward[i]
         if onpath[row] == 0 and lam < 1.0:
-            value = lam * value + (1.0 - lam) * q[row].max()
+            value = lam * value + (1.0 - lam) * _max_q(q, row)
         i -= 1
     while i >= 0:
-        row, a = path_row[i], path_act[i]
-        target = path_r[i] + gamma * value
+        row, a = path.row[i], path.act[i]
+        target = path.reward[i] + gamma * value
         if onpath[row] == 1:
-            q[row, a] += path_lr[i] * (target - q[row, a])
+            q[row, a] += path.lr[i] * (target - q[row, a])
             visits[row] += 1
             acts[row, a] += 1
             if lam < 1.0:
-                target = lam * target + (1.0 - lam) * q[row].max()
+                target = lam * target + (1.0 - lam) * _max_q(q, row)
         onpath[row] -= 1
         value = target
         i -= 1
 
 
 @numba.njit(nogil=True, cache=True)
-def _search(P, use_packed, target, root_x, root_h, cfg, lo, width, bins, hi_bound, lo_bound,  # noqa: N803, PLR0913
-            keys, table, vkeys, vtable, q, visits, acts, onpath, pred_off, pred_len, pred_r,
-            pred_t, pool_s, pool_p, ctx, path_row, path_act, path_r, path_lr, cur_x, cur_h,
-            rng):
-    """Run rollouts until ``ctx[_ROLLOUTS]`` reaches ``target``; return why it stopped.
+def _max_q(q, row):
+    best = q[row, 0]
+    for a in range(1, q.shape[1]):
+        best = max(best, q[row, a])
+    return best
 
-    ``cfg`` is ``[gamma, lambda, c, max_depth, track, bounded]``. Returns ``_DONE``,
-    ``_GROW`` (the node table or the prediction pool is full) or ``_NEED`` (no prediction
-    for ``(ctx[_NEED_ROW], ctx[_NEED_ACT])`` and no packed model to ask).
+
+@numba.njit(nogil=True, cache=True)
+def _ucb_action(values, row, c):
+    """Return the action of node ``row`` with the largest upper confidence bound."""
+    log_n = np.log(values.visits[row])
+    a = 0
+    best = -np.inf
+    for b in range(values.q.shape[1]):
+        bound = values.q[row, b] + c * np.sqrt(log_n / values.acts[row, b])
+        if bound > best:
+            best, a = bound, b
+    return a
+
+
+@numba.njit(nogil=True, cache=True)
+def _finish(c):
+    """End the rollout under way."""
+    c.active = 0
+    c.rollouts += 1
+    c.total_rollouts += 1
+
+
+@numba.njit(nogil=True, cache=True)
+def _search(model, use_packed, cfg, values, preds, path, counters, root_x, root_h, target, rng):
+    """Run rollouts from the root until ``counters[0].rollouts`` reaches ``target``.
+
+    Returns why it stopped: ``_DONE``; ``_FULL_TABLE`` (a table has no free row for the
+    state reached); ``_FULL_POOL`` (the pool cannot take a prediction of ``need_pool``
+    outcomes); ``_NEED`` (no packed model to ask for the prediction of ``(need_row,
+    need_act)``). Otherwise the rollout under way resumes at the next call.
+
+    A compiled call that LLVM does not inline costs an atomic reference count for each
+    array it takes (each field of a NamedTuple too): the old search spent most of its
+    time in them. So the step is written out here, but for small helpers (sampling the
+    successor as a helper made Taxi's search twice as slow).
     """
-    gamma, lam, c = cfg[0], cfg[1], cfg[2]
-    max_depth = int(cfg[3])
-    track, bounded = cfg[4] > 0, cfg[5] > 0
+    c = counters[0]
     n_feat = root_x.size
     k = root_h.size
-    n_act = q.shape[1]
-    cap = keys.shape[0]
-    vcap = vkeys.shape[0]
-    n_value = vkeys.shape[1]
+    n_act = values.q.shape[1]
+    n_value = cfg.n_value
+    x, h = path.x, path.h
     key = np.empty(n_feat + k)
-    nxt = np.empty(n_feat)
-    n_in = n_feat + (k + 1) * n_act
-    x_in = np.zeros(n_in)
+    x_in = np.zeros(n_feat + (k + 1) * n_act)
     while True:
-        if ctx[_ACTIVE] == 0:
-            if ctx[_ROLLOUTS] >= target:
+        if c.active == 0:
+            if c.rollouts >= target:
                 return _DONE
-            if ctx[_ROWS] >= cap or ctx[_VROWS] >= vcap:
-                return _GROW
-            cur_x[:] = root_x
-            cur_h[:] = root_h
-            _make_key(cur_x, cur_h, lo, width, bins, key)
-            ctx[_ROW] = _row_of(key, keys, table, pred_off, ctx)
-            ctx[_VROW] = _vrow_of(key[:n_value], vkeys, vtable, q, visits, acts, ctx, rng)
-            ctx[_DEPTH] = 0
-            ctx[_ACTIVE] = 1
-        row, vrow, depth = ctx[_ROW], ctx[_VROW], ctx[_DEPTH]
-        if depth > max_depth:
-            _backup(path_row, path_act, path_r, path_lr, depth - 1, q[vrow].max(), False,
-                    q, visits, acts, onpath, gamma, lam)
-            ctx[_ACTIVE] = 0
-            ctx[_ROLLOUTS] += 1
+            c.clock += 1
+            x[:] = root_x
+            h[:] = root_h
+            c.depth = 0
+            c.active = 1
+        # the rows of the state reached, added if new, refreshed if stale
+        if c.n_values == values.keys.shape[0] or c.n_preds == preds.keys.shape[0]:
+            return _FULL_TABLE
+        _make_key(x, h, cfg, key)
+        hp = _hash(key, key.size)
+        hv = hp if n_value == key.size else _hash(key, n_value)
+        row = _find(preds.keys, preds.slots, key, hp)
+        if row < 0:
+            row = _add_prediction_row(preds, -1 - row, key, c)
+        elif preds.checked[row] < c.generation:
+            preds.off[row, :] = -1
+            preds.checked[row] = c.generation
+        preds.used[row] = c.clock
+        vrow = _find(values.keys, values.slots, key, hv)
+        if vrow < 0:
+            vrow = _add_value_row(values, -1 - vrow, key, c, rng)
+        elif values.checked[vrow] < c.generation:
+            _cap_counts(values, vrow, c.generation)
+        values.used[vrow] = c.clock
+        depth = c.depth
+        if depth > cfg.max_depth:
+            _backup(cfg, values, path, depth - 1, _max_q(values.q, vrow), False)
+            _finish(c)
             continue
-        if ctx[_ROWS] >= cap or ctx[_VROWS] >= vcap:
-            return _GROW
-        log_n = np.log(visits[vrow])
-        a = 0
-        best = -np.inf
-        for b in range(n_act):
-            value = q[vrow, b] + c * np.sqrt(log_n / acts[vrow, b])
-            if value > best:
-                best, a = value, b
-        if pred_off[row, a] < 0:
+        a = _ucb_action(values, vrow, cfg.c)
+        if preds.off[row, a] < 0:
             if not use_packed:
-                ctx[_NEED_ROW], ctx[_NEED_ACT] = row, a
+                c.need_row, c.need_act = row, a
                 return _NEED
-            x_in[:] = 0.0
-            x_in[:n_feat] = keys[row, :n_feat]
-            for j in range(k):
-                h = int(keys[row, n_feat + j])
-                if h >= 0:
-                    x_in[n_feat + j * n_act + h] = 1.0
-            x_in[n_feat + k * n_act + a] = 1.0
-            states, probs, reward, terminal, _ = query_packed(P, x_in)
-            start = ctx[_POOL]
-            if start + probs.size > pool_p.size:
-                ctx[_NEED_POOL] = start + probs.size
-                return _GROW
-            pool_s[start : start + probs.size] = states
-            pool_p[start : start + probs.size] = probs
-            pred_off[row, a], pred_len[row, a] = start, probs.size
-            pred_r[row, a], pred_t[row, a] = reward, terminal
-            ctx[_POOL] = start + probs.size
-        path_row[depth], path_act[depth] = vrow, a
-        path_r[depth] = pred_r[row, a]
-        path_lr[depth] = 10.0 / (acts[vrow, a] + 10.0)
-        if _uniform(rng) < pred_t[row, a]:
-            _backup(path_row, path_act, path_r, path_lr, depth, 0.0, True,
-                    q, visits, acts, onpath, gamma, lam)
-            ctx[_ACTIVE] = 0
-            ctx[_ROLLOUTS] += 1
+            if not _ask_packed(model, preds, row, a, x_in, c):
+                return _FULL_POOL
+        c.steps += 1
+        path.row[depth], path.act[depth] = vrow, a
+        path.reward[depth] = preds.reward[row, a]
+        path.lr[depth] = 10.0 / (values.acts[vrow, a] + 10.0)
+        if _uniform(rng) < preds.terminal[row, a]:
+            _backup(cfg, values, path, depth, 0.0, True)
+            _finish(c)
             continue
+        # sample the successor; continuous: add the predicted change, unless out of bounds
         u = _uniform(rng)
-        off, n_out = pred_off[row, a], pred_len[row, a]
+        off, n_out = preds.off[row, a], preds.size[row, a]
         pick = off + n_out - 1
         total = 0.0
         for j in range(off, off + n_out):
-            total += pool_p[j]
+            total += preds.pool_p[j]
             if u <= total:
                 pick = j
                 break
-        if track:
+        if cfg.track:
             inside = True
             for f in range(n_feat):
-                nxt[f] = cur_x[f] + pool_s[pick, f] - keys[row, f]
-                if bounded and (nxt[f] < lo_bound[f] or nxt[f] > hi_bound[f]):
+                nxt = x[f] + preds.pool_s[pick, f] - preds.keys[row, f]
+                if nxt < cfg.lo_bound[f] or nxt > cfg.hi_bound[f]:
                     inside = False
             if inside:
-                cur_x[:] = nxt
+                for f in range(n_feat):
+                    x[f] = x[f] + preds.pool_s[pick, f] - preds.keys[row, f]
         else:
-            cur_x[:] = pool_s[pick]
-        onpath[vrow] += 1
+            for f in range(n_feat):
+                x[f] = preds.pool_s[pick, f]
+        values.onpath[vrow] += 1
         if k > 0:
-            cur_h[: k - 1] = cur_h[1:].copy()
-            cur_h[k - 1] = a
-        _make_key(cur_x, cur_h, lo, width, bins, key)
-        ctx[_ROW] = _row_of(key, keys, table, pred_off, ctx)
-        ctx[_VROW] = _vrow_of(key[:n_value], vkeys, vtable, q, visits, acts, ctx, rng)
-        ctx[_DEPTH] = depth + 1
+            for j in range(k - 1):
+                h[j] = h[j + 1]
+            h[k - 1] = a
+        c.depth = depth + 1
+
+
+@numba.njit(nogil=True, cache=True)
+def _compact_pool(preds, n_rows, generation):
+    """Move the outcomes of every current prediction to the pool's start; return their count.
+
+    Predictions of rows checked at an older generation are dropped. Moves run in pool
+    order, so that each one copies downwards, in place.
+    """
+    n_act = preds.off.shape[1]
+    live = 0
+    for row in range(n_rows):
+        for a in range(n_act):
+            if preds.checked[row] < generation:
+                preds.off[row, a] = -1
+            if preds.off[row, a] >= 0:
+                live += 1
+    where = np.empty(live, dtype=np.int64)
+    flat = np.empty(live, dtype=np.int64)
+    i = 0
+    for row in range(n_rows):
+        for a in range(n_act):
+            if preds.off[row, a] >= 0:
+                where[i], flat[i] = preds.off[row, a], row * n_act + a
+                i += 1
+    pos = 0
+    for j in np.argsort(where):
+        row, a = flat[j] // n_act, flat[j] % n_act
+        start, m = preds.off[row, a], preds.size[row, a]
+        for s in range(m):
+            preds.pool_s[pos + s] = preds.pool_s[start + s]
+            preds.pool_p[pos + s] = preds.pool_p[start + s]
+        preds.off[row, a] = pos
+        pos += m
+    return pos
+
+
+def default_max_nodes(n_features: int, value_key: int, prediction_key: int,
+                      num_actions: int, max_depth: int) -> int:
+    """Return the rows per table that :data:`TABLE_BUDGET` allows (a power of 2).
+
+    ``value_key`` and ``prediction_key`` are the tables' key lengths. The count is at
+    least :func:`min_nodes` of ``max_depth``.
+    """
+    slot = 2 * 8  # two hash slots per row
+    value_row = 8 * (value_key + 2 * num_actions + 4) + slot
+    prediction_row = 8 * (prediction_key + 4 * num_actions + 2) + slot
+    pool_row = POOL_PER_ROW * 8 * (n_features + 1)
+    rows = TABLE_BUDGET // (value_row + prediction_row + pool_row)
+    return max(1 << (int(rows).bit_length() - 1), min_nodes(max_depth))
+
+
+def min_nodes(max_depth: int) -> int:
+    """Return the smallest cap for rollouts of ``max_depth`` steps.
+
+    A rollout reaches at most ``max_depth + 2`` rows, and eviction keeps half the cap: the
+    rows of the rollout under way, the most recently used, must fit in it.
+    """
+    return 2 * (max_depth + 2)
 
 
 class UCT(Planner):
@@ -321,6 +586,10 @@ class UCT(Planner):
         delayed: put the k past actions in the search nodes too (the release's
             ``delayeduct``); otherwise a node is a state, its values shared by every
             history (the release's ``uct``).
+        max_nodes: rows each of the node table and the prediction table holds at most
+            (0: as many as :data:`TABLE_BUDGET` allows, :func:`default_max_nodes`; 65,536
+            for the car's 4 features and 7 actions); at least ``2 * (max_depth + 2)``.
+        clock: the clock that ``max_time`` is measured on.
         seed: seed of the planner's random stream.
 
     Raises:
@@ -340,6 +609,8 @@ class UCT(Planner):
         discretizer: Discretizer | None = None,
         history: int = 0,
         delayed: bool = False,
+        max_nodes: int = 0,
+        clock: Callable[[], float] = time.perf_counter,
         seed: SeedLike = None,
     ) -> None:
         if num_actions < 1:
@@ -352,6 +623,9 @@ class UCT(Planner):
             raise ValueError("need max_depth >= 0, max_rollouts >= 1 and history >= 0")
         if max_time is not None and max_time <= 0:
             raise ValueError(f"max_time must be positive or None, got {max_time}")
+        if max_nodes < 0 or 0 < max_nodes < min_nodes(max_depth):
+            raise ValueError(f"max_nodes must be 0 or >= 2 * (max_depth + 2) = "
+                             f"{min_nodes(max_depth)}, got {max_nodes}")
         self.num_actions = int(num_actions)
         self.gamma = float(gamma)
         self.lambda_ = float(lambda_)
@@ -362,32 +636,44 @@ class UCT(Planner):
         self.discretizer = discretizer
         self.history = int(history)
         self.delayed = bool(delayed)
+        self.max_nodes = int(max_nodes)
+        self.clock = clock
         self.rng = make_rng(seed)
         self._rng_state = self.rng.integers(1, 2**63, size=1, dtype=np.uint64)
         self.model: Model | None = None
         #: Rollouts run by the last call of :meth:`best_action`.
         self.last_rollouts = 0
         self._n_features = -1
+        self._counters = np.zeros(1, dtype=COUNTERS)
+        self._pool_cap = 0
 
     def set_model(self, model: Model) -> None:
-        """Plan on ``model`` from now on (keeps the Q values, drops cached predictions)."""
+        """Plan on ``model`` from now on (a model change: keeps the Q values)."""
         self.model = model
-        self._drop_predictions()
+        self.plan_on_new_model()
 
     def plan_on_new_model(self) -> None:
-        """Cap the visit counts and drop every cached prediction (re-asked when needed)."""
-        self._drop_predictions()
-        if self._n_features < 0:
-            return
-        rows = self._ctx[_VROWS]
-        np.minimum(self._visits[:rows], MIN_VISITS * self.num_actions,
-                   out=self._visits[:rows])
-        np.minimum(self._acts[:rows], MIN_VISITS, out=self._acts[:rows])
+        """Mark the model as changed, in O(1).
 
-    def _drop_predictions(self) -> None:
-        if self._n_features >= 0:
-            self._pred_off[: self._ctx[_ROWS]] = -1
-            self._ctx[_POOL] = 0
+        Each node's counts are capped, and each cached prediction re-asked, when a rollout
+        next reaches it.
+        """
+        self._counters[0]["generation"] += 1
+
+    @property
+    def stats(self) -> SearchStats:
+        """The search's cumulative figures (see :class:`SearchStats`)."""
+        c = self._counters[0]
+        return SearchStats(
+            rollouts=int(c["total_rollouts"]),
+            steps=int(c["steps"]),
+            queries=int(c["queries"]),
+            hits=int(c["steps"] - c["queries"]),
+            value_nodes=int(c["n_values"]),
+            prediction_rows=int(c["n_preds"]),
+            evictions=int(c["evictions"]),
+            generation=int(c["generation"]),
+        )
 
     def best_action(self, state: np.ndarray, history: Sequence[int] = ()) -> int:
         """Run rollouts from ``state`` within budget; return argmax Q (ties at random).
@@ -401,25 +687,26 @@ class UCT(Planner):
         if self.model is None:
             raise RuntimeError("set_model must be called before best_action")
         root_x, root_h = self._root(state, history)
-        start = time.perf_counter()
-        if self._ctx[_ACTIVE]:  # a rollout interrupted by an exception: drop it
-            self._onpath[:] = 0
-            self._ctx[_ACTIVE] = 0
-        self._ctx[_ROLLOUTS] = 0
+        start = self.clock()
+        c = self._counters[0]
+        if c["active"]:  # a rollout interrupted by an exception: drop it
+            self._values.onpath[:] = 0
+            c["active"] = 0
+        c["rollouts"] = 0
         if self.max_time is None:
             self._run(root_x, root_h, self.max_rollouts)
         else:
             chunk = 1
-            while self._ctx[_ROLLOUTS] < self.max_rollouts:
-                done = int(self._ctx[_ROLLOUTS])
+            while c["rollouts"] < self.max_rollouts:
+                done = int(c["rollouts"])
                 self._run(root_x, root_h, min(self.max_rollouts, done + chunk))
-                elapsed = time.perf_counter() - start
+                elapsed = self.clock() - start
                 left = self.max_time - elapsed
                 if left <= 0:
                     break
                 rate = (done + chunk) / max(elapsed, 1e-9)
                 chunk = max(1, min(4 * chunk, int(rate * left / 4)))
-        self.last_rollouts = int(self._ctx[_ROLLOUTS])
+        self.last_rollouts = int(c["rollouts"])
         q = self.q_values(state, history)
         ties = np.flatnonzero(q >= q.max() - TIE)
         return int(self.rng.choice(ties))
@@ -427,7 +714,7 @@ class UCT(Planner):
     def q_values(self, state: np.ndarray, history: Sequence[int] = ()) -> np.ndarray | None:
         """Return a copy of the Q values of ``state``'s node (None if it was never seen)."""
         row = self._lookup(state, history)
-        return None if row < 0 else self._q[row].copy()
+        return None if row < 0 else self._values.q[row].copy()
 
     def counts(self, state: np.ndarray, history: Sequence[int] = ()) -> tuple[int, np.ndarray]:
         """Return the visit count and the action counts of ``state``'s node.
@@ -438,14 +725,15 @@ class UCT(Planner):
         row = self._lookup(state, history)
         if row < 0:
             raise KeyError("state was never seen by the search")
-        return int(self._visits[row]), self._acts[row].copy()
+        _cap_counts(self._values, row, self._counters[0]["generation"])
+        return int(self._values.visits[row]), self._values.acts[row].copy()
 
     @property
     def nodes(self) -> np.ndarray:
         """Return every node's key: the discretised state, then (delayed) k past actions."""
         if self._n_features < 0:
             return np.zeros((0, 0))
-        return self._vkeys[: self._ctx[_VROWS]].copy()
+        return self._values.keys[: self._counters[0]["n_values"]].copy()
 
     def _root(self, state: np.ndarray, history: Sequence[int]) -> tuple[np.ndarray, np.ndarray]:
         x = np.asarray(state, dtype=np.float64).ravel().copy()
@@ -466,123 +754,177 @@ class UCT(Planner):
             return -1
         x, h = self._root(state, history)
         key = np.empty(x.size + h.size)
-        _make_key(x, h, self._lo, self._width, self._bins, key)
-        return int(max(_find(self._vkeys, self._vtable, key[: self._vkeys.shape[1]]), -1))
+        _make_key(x, h, self._cfg, key)
+        key = key[: self._cfg.n_value]
+        return int(max(_find_key(self._values.keys, self._values.slots, key), -1))
 
-    def _allocate(self, n_features: int, cap: int = 1024) -> None:
+    def _allocate(self, n_features: int) -> None:
         self._n_features = n_features
         if self.discretizer is not None:
             d = self.discretizer
             if d.min_state.size != n_features:
                 raise ValueError(f"the discretizer has {d.min_state.size} features, "
                                  f"states have {n_features}")
-            self._lo, self._width = d.min_state, d.width
-            self._bins = d.bins.astype(np.float64)
-            self._bounds = (d.min_state - 1e-6, d.max_state + 1e-6)
+            grid = (d.min_state, d.width, d.bins.astype(np.float64))
+            bounds = (d.min_state - 1e-6, d.max_state + 1e-6)
         else:
-            self._lo = self._width = self._bins = np.zeros(n_features)
-            self._bounds = (np.zeros(n_features), np.zeros(n_features))
-        track = float(self.discretizer is not None)
-        self._cfg = np.array([self.gamma, self.lambda_, self.exploration, self.max_depth,
-                              track, track])
+            grid = (np.zeros(n_features),) * 3
+            bounds = (np.zeros(n_features),) * 2
+        k = self.history
+        n_value = n_features + (k if self.delayed else 0)
+        self._cfg = Config(self.gamma, self.lambda_, self.exploration, self.max_depth,
+                           n_value, self.discretizer is not None, *grid, *bounds)
+        if not self.max_nodes:
+            self.max_nodes = default_max_nodes(n_features, n_value, n_features + k,
+                                               self.num_actions, self.max_depth)
+        self._pool_cap = POOL_PER_ROW * self.max_nodes
+        rows = min(_FIRST_ROWS, self.max_nodes)
         n_act = self.num_actions
-        self._keys = np.zeros((cap, n_features + self.history))
-        self._table = np.full(2 * cap, -1, dtype=np.int64)
-        self._vkeys = np.zeros((cap, n_features + (self.history if self.delayed else 0)))
-        self._vtable = np.full(2 * cap, -1, dtype=np.int64)
-        self._q = np.zeros((cap, n_act))
-        self._visits = np.zeros(cap, dtype=np.int64)
-        self._acts = np.zeros((cap, n_act), dtype=np.int64)
-        self._onpath = np.zeros(cap, dtype=np.int64)
-        self._pred_off = np.full((cap, n_act), -1, dtype=np.int64)
-        self._pred_len = np.zeros((cap, n_act), dtype=np.int64)
-        self._pred_r = np.zeros((cap, n_act))
-        self._pred_t = np.zeros((cap, n_act))
-        self._pool_s = np.zeros((cap, n_features))
-        self._pool_p = np.zeros(cap)
-        self._ctx = np.zeros(_CTX_SIZE, dtype=np.int64)
+        self._values = Values(
+            keys=np.zeros((rows, n_value)),
+            slots=np.full(_slots_for(rows), -1, dtype=np.int64),
+            q=np.zeros((rows, n_act)),
+            visits=np.zeros(rows, dtype=np.int64),
+            acts=np.zeros((rows, n_act), dtype=np.int64),
+            onpath=np.zeros(rows, dtype=np.int64),
+            checked=np.zeros(rows, dtype=np.int64),
+            used=np.zeros(rows, dtype=np.int64),
+        )
+        self._preds = Predictions(
+            keys=np.zeros((rows, n_features + k)),
+            slots=np.full(_slots_for(rows), -1, dtype=np.int64),
+            off=np.full((rows, n_act), -1, dtype=np.int64),
+            size=np.zeros((rows, n_act), dtype=np.int64),
+            reward=np.zeros((rows, n_act)),
+            terminal=np.zeros((rows, n_act)),
+            checked=np.zeros(rows, dtype=np.int64),
+            used=np.zeros(rows, dtype=np.int64),
+            pool_s=np.zeros((rows, n_features)),
+            pool_p=np.zeros(rows),
+        )
         steps = self.max_depth + 1
-        self._path_row = np.zeros(steps, dtype=np.int64)
-        self._path_act = np.zeros(steps, dtype=np.int64)
-        self._path_r = np.zeros(steps)
-        self._path_lr = np.zeros(steps)
-        self._cur_x = np.zeros(n_features)
-        self._cur_h = np.zeros(self.history)
+        self._path = Path(
+            row=np.zeros(steps, dtype=np.int64),
+            act=np.zeros(steps, dtype=np.int64),
+            reward=np.zeros(steps),
+            lr=np.zeros(steps),
+            x=np.zeros(n_features),
+            h=np.zeros(k),
+        )
 
-    def _grow_rows(self) -> None:
-        """Double the prediction rows, the value rows or both, whichever are full."""
+    def _make_table_room(self) -> None:
+        """Grow each full table (doubled, up to the cap), or at the cap evict half of it."""
+        c = self._counters[0]
+        if c["n_values"] == self._values.keys.shape[0]:
+            self._values, recent = self._grown_or_evicted(self._values, "n_values",
+                                                          _VALUE_ROWS)
+            if recent is not None and c["active"]:  # renumber the rollout's path
+                renumbered = np.full(self._values.keys.shape[0], -1, dtype=np.int64)
+                renumbered[recent] = np.arange(recent.size)
+                depth = int(c["depth"])
+                self._path.row[:depth] = renumbered[self._path.row[:depth]]
+        if c["n_preds"] == self._preds.keys.shape[0]:
+            self._preds, _ = self._grown_or_evicted(self._preds, "n_preds", _PREDICTION_ROWS)
 
-        def grown(a: np.ndarray, fill: float) -> np.ndarray:
-            out = np.full((2 * a.shape[0], *a.shape[1:]), fill, dtype=a.dtype)
-            out[: a.shape[0]] = a
-            return out
+    def _grown_or_evicted(
+        self, table: NamedTuple, count: str, fields: tuple[str, ...]
+    ) -> tuple[NamedTuple, np.ndarray | None]:
+        """Return ``table`` grown, and None; or at the cap, evicted, and the rows it kept.
 
-        if self._ctx[_ROWS] >= self._keys.shape[0]:
-            self._keys = grown(self._keys, 0.0)
-            self._pred_off = grown(self._pred_off, -1)
-            self._pred_len = grown(self._pred_len, 0)
-            self._pred_r = grown(self._pred_r, 0.0)
-            self._pred_t = grown(self._pred_t, 0.0)
-            self._table = _rehash(self._keys, self._ctx[_ROWS], 2 * self._keys.shape[0])
-        if self._ctx[_VROWS] >= self._vkeys.shape[0]:
-            self._vkeys = grown(self._vkeys, 0.0)
-            self._q = grown(self._q, 0.0)
-            self._visits = grown(self._visits, 0)
-            self._acts = grown(self._acts, 0)
-            self._onpath = grown(self._onpath, 0)
-            self._vtable = _rehash(self._vkeys, self._ctx[_VROWS], 2 * self._vkeys.shape[0])
+        Growing doubles the rows (up to the cap). Eviction keeps the most recently used
+        half of the rows (ties: the later rows), in their order, at the table's start.
+        """
+        c = self._counters[0]
+        n = int(c[count])
+        rows = table.keys.shape[0]
+        recent = None
+        if rows < self.max_nodes:
+            size = min(2 * rows, self.max_nodes)
+            grown = {}
+            for name in fields:
+                old = getattr(table, name)
+                new = np.zeros((size, *old.shape[1:]), dtype=old.dtype)
+                new[:rows] = old
+                grown[name] = new
+            grown["slots"] = np.full(_slots_for(size), -1, dtype=np.int64)
+            table = table._replace(**grown)
+        else:
+            keep = self.max_nodes // 2
+            recent = np.sort(np.argsort(table.used[:n], kind="stable")[n - keep :])
+            for name in fields:
+                column = getattr(table, name)
+                column[:keep] = column[recent]
+            c[count] = n = keep
+            c["evictions"] += 1
+        _rehash(table.keys, n, table.slots)
+        return table, recent
 
-    def _grow_pool(self, needed: int) -> None:
-        size = self._pool_p.size
-        while size < needed:
-            size *= 2
-        pool_s = np.zeros((size, self._n_features))
-        pool_p = np.zeros(size)
-        pool_s[: self._pool_p.size] = self._pool_s
-        pool_p[: self._pool_p.size] = self._pool_p
-        self._pool_s, self._pool_p = pool_s, pool_p
+    def _make_pool_room(self, need: int) -> None:
+        """Make the pool take ``need`` more outcomes.
+
+        Compacts it first; grows it if less than half would then be free, up to its cap;
+        at the cap, drops the predictions of the least recently used half of the rows.
+        """
+        c = self._counters[0]
+        preds = self._preds
+        n_rows = int(c["n_preds"])
+        generation = int(c["generation"])
+        c["pool_used"] = _compact_pool(preds, n_rows, generation)
+        size = preds.pool_p.size
+        if c["pool_used"] + need > size // 2 and size >= self._pool_cap:
+            recent = np.argsort(preds.used[:n_rows], kind="stable")
+            preds.off[recent[: n_rows // 2]] = -1
+            c["pool_used"] = _compact_pool(preds, n_rows, generation)
+            c["evictions"] += 1
+        wanted = size
+        while c["pool_used"] + need > wanted // 2 and wanted < self._pool_cap:
+            wanted = min(2 * wanted, self._pool_cap)
+        while c["pool_used"] + need > wanted:  # a prediction larger than the cap allows
+            wanted *= 2
+        if wanted != size:
+            used = int(c["pool_used"])
+            pool_s = np.zeros((wanted, self._n_features))
+            pool_p = np.zeros(wanted)
+            pool_s[:used] = preds.pool_s[:used]
+            pool_p[:used] = preds.pool_p[:used]
+            self._preds = preds._replace(pool_s=pool_s, pool_p=pool_p)
 
     def _ask_model(self, row: int, action: int) -> None:
-        """Store the model's prediction for the node at ``row`` and ``action``."""
+        """Store the model's prediction for the prediction row ``row`` and ``action``."""
         n = self._n_features
-        state = self._keys[row, :n].copy()
+        state = self._preds.keys[row, :n].copy()
         if self.history:
-            past = tuple(int(h) for h in self._keys[row, n:] if h >= 0)
+            past = tuple(int(h) for h in self._preds.keys[row, n:] if h >= 0)
             prediction = self.model.query(state, action, past)
         else:
             prediction = self.model.query(state, action)
-        m = prediction.probs.size
-        start = int(self._ctx[_POOL])
-        if start + m > self._pool_p.size:
-            self._grow_pool(start + m)
-        self._pool_s[start : start + m] = prediction.next_states
-        self._pool_p[start : start + m] = prediction.probs
-        self._pred_off[row, action], self._pred_len[row, action] = start, m
-        self._pred_r[row, action] = prediction.reward
-        self._pred_t[row, action] = prediction.terminal
-        self._ctx[_POOL] = start + m
+        probs = np.ascontiguousarray(prediction.probs, dtype=np.float64)
+        states = np.ascontiguousarray(prediction.next_states, dtype=np.float64)
+        c = self._counters[0]
+        if c["pool_used"] + probs.size > self._preds.pool_p.size:
+            self._make_pool_room(probs.size)
+        _store(self._preds, row, action, states, probs, float(prediction.reward),
+               float(prediction.terminal), c)
 
     def _run(self, root_x: np.ndarray, root_h: np.ndarray, target: int) -> None:
         model = self.model
         use_packed = isinstance(model, FactoredModel) and model.reward_forest.n_examples > 0
         packed = model.packed if use_packed else _EMPTY_PACK
-        hi_bound = self._bounds[1]
-        lo_bound = self._bounds[0]
+        c = self._counters[0]
         while True:
-            status = _search(
-                packed, use_packed, target, root_x, root_h, self._cfg, self._lo, self._width,
-                self._bins, hi_bound, lo_bound, self._keys, self._table, self._vkeys,
-                self._vtable, self._q, self._visits, self._acts, self._onpath, self._pred_off,
-                self._pred_len, self._pred_r, self._pred_t, self._pool_s, self._pool_p, self._ctx,
-                self._path_row, self._path_act, self._path_r, self._path_lr, self._cur_x,
-                self._cur_h, self._rng_state,
-            )
+            status = _search(packed, use_packed, self._cfg, self._values, self._preds,
+                             self._path, self._counters, root_x, root_h, target,
+                             self._rng_state)
             if status == _DONE:
                 return
             if status == _NEED:
-                self._ask_model(int(self._ctx[_NEED_ROW]), int(self._ctx[_NEED_ACT]))
-            elif (self._ctx[_ROWS] >= self._keys.shape[0]
-                  or self._ctx[_VROWS] >= self._vkeys.shape[0]):
-                self._grow_rows()
+                self._ask_model(int(c["need_row"]), int(c["need_act"]))
+            elif status == _FULL_TABLE:
+                self._make_table_room()
             else:
-                self._grow_pool(int(self._ctx[_NEED_POOL]))
+                self._make_pool_room(int(c["need_pool"]))
+
+
+def _slots_for(rows: int) -> int:
+    """Return the hash table size for ``rows`` rows: a power of 2, at least twice as many."""
+    return 1 << (2 * rows - 1).bit_length()
