@@ -4,7 +4,7 @@ import pytest
 from conftest import CHAIN, chain_episode, greedy_chain
 from rl_agent.agents.dyna import Dyna
 from rl_agent.agents.qlearner import QLearner
-from rl_common import Experience
+from rl_common import EnvDescription, Experience
 
 A, B = (0.0,), (1.0,)
 
@@ -99,3 +99,31 @@ def test_load_q_only_file_and_malformed_model(tmp_path):
     np.savez(tmp_path / "bad.npz", **arrays)
     with pytest.raises(ValueError, match="malformed Dyna model.*add up"):
         Dyna(CHAIN).load(tmp_path / "bad.npz")
+
+
+def test_model_grows_and_round_trips(tmp_path):
+    line = EnvDescription(3, [0.0], [200.0], 1.0, 2.0, True, True, "line")
+    agent = Dyna(line, k=50, seed=0)
+    rng = np.random.default_rng(1)
+    experiences = [
+        Experience([float(s)], int(a), float(r), [float(n)], bool(t))
+        for s, a, r, n, t in zip(
+            rng.integers(100, size=500), rng.integers(3, size=500), rng.normal(size=500),
+            rng.integers(200, size=500), rng.random(500) < 0.1, strict=True,
+        )
+    ]
+    agent.seed_with(experiences)
+    assert agent.pairs_tried == len({(e.state[0], e.action) for e in experiences}) > 64
+    saved = agent._extra()
+    assert saved["model_counts"].sum() == 500
+    assert saved["model_terminal"].sum() == sum(e.terminal for e in experiences)
+    assert saved["model_next_counts"].sum() == sum(not e.terminal for e in experiences)
+    agent.save(tmp_path / "dyna.npz")
+    other = Dyna(line, k=50, seed=0)
+    other.load(tmp_path / "dyna.npz")
+    loaded = other._extra()
+    assert all(np.array_equal(saved[name], loaded[name]) for name in saved)
+    agent.rng, other.rng = np.random.default_rng(0), np.random.default_rng(0)
+    agent.plan()
+    other.plan()
+    assert np.array_equal(agent.q.to_arrays(1)[1], other.q.to_arrays(1)[1])

@@ -197,3 +197,15 @@ def _header(num_actions, num_features):
 def test_next_action_before_first_is_an_error():
     with pytest.raises(RuntimeError, match="first_action"):
         QLearner(CHAIN).next_action(0.0, np.array([0.0]))
+
+
+def test_table_rows_survive_the_array_growing():
+    table = QTable(2, initial_value=1.0)
+    first = table.row((0.0,))
+    first[:] = [3.0, 4.0]
+    for x in range(1, 200):
+        table.row((float(x),))[0] = float(x)
+    assert table.row((0.0,)).tolist() == [3.0, 4.0]
+    assert [table.row((float(x),))[0] for x in range(1, 200)] == [float(x) for x in range(1, 200)]
+    again = QTable.from_arrays(*table.to_arrays(1), initial_value=1.0)
+    assert np.array_equal(again.to_arrays(1)[1], table.to_arrays(1)[1])

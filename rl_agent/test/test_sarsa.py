@@ -4,7 +4,7 @@ import pytest
 from conftest import CHAIN, chain_episode, greedy_chain, taxi_rewards
 from rl_agent.agents.qtable import load_qtable
 from rl_agent.agents.sarsa import Sarsa
-from rl_common import Experience
+from rl_common import EnvDescription, Experience
 from rl_env.envs.taxi import Taxi
 
 A, B, C = (0.0,), (1.0,), (2.0,)
@@ -111,3 +111,14 @@ def test_same_seed_same_actions_and_round_trip(tmp_path):
 def test_invalid_lambda():
     with pytest.raises(ValueError, match="lambda_"):
         Sarsa(CHAIN, lambda_=1.5)
+
+
+def test_traces_grow_past_their_first_room():
+    line = EnvDescription(2, [0.0], [100.0], 1.0, 1.0, True, False, "line")
+    agent = Sarsa(line, alpha=0.5, gamma=1.0, epsilon=0.0, lambda_=1.0, seed=0)
+    agent.first_action(np.zeros(1))
+    for x in range(1, 40):
+        agent.next_action(0.0, np.array([float(x)]))
+    assert len(agent.traces) == 40 and set(agent.traces.values()) == {1.0}
+    agent.last_action(1.0)  # delta = 1 for every traced pair: lambda = gamma = 1
+    assert all(agent.q.row((float(x),)).max() == pytest.approx(0.5) for x in range(40))

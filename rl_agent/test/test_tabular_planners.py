@@ -388,3 +388,20 @@ def test_only_models_that_change_where_trained_are_replanned_locally():
     )
     assert not tabular.changes_where_trained(FactoredModel(desc, learner="c45", seed=0))
     assert not tabular.changes_where_trained(FunctionModel(chain_step))
+
+
+def test_a_far_state_made_real_is_planned_through(planner_cls, tol):
+    model = FunctionModel(lambda s, a: chain_step(s, a, length=150))
+    warm = make(planner_cls, model, 2, gamma=0.99)
+    warm.best_action(np.zeros(1))
+    assert warm.q_values(np.zeros(1)).max() < 0.01  # the goal is beyond the horizon
+    warm.best_action(np.array([100.0]))  # state 100 was a far self-loop; now it is real
+    assert warm.num_states == 149
+    cold = make(planner_cls, FunctionModel(model.step), 2, gamma=0.99)
+    cold.observe(Experience([0.0], 1, 0.0, [100.0], False))
+    cold.plan_on_new_model()
+    for x in (0.0, 50.0, 100.0, 148.0):
+        assert warm.q_values(np.array([x])) == pytest.approx(
+            cold.q_values(np.array([x])), abs=tol
+        )
+    assert warm.q_values(np.zeros(1))[1] == pytest.approx(0.99**148, abs=tol)

@@ -166,7 +166,8 @@ class QTable:
 
     def row(self, key: StateKey) -> np.ndarray:
         """Return the (mutable) action values of ``key``, adding the state if new."""
-        return self._values[self.index(key)]
+        sid = self.index(key)  # first: adding a state may replace the array
+        return self._values[sid]
 
     def peek(self, key: StateKey) -> np.ndarray | None:
         """Return the action values of ``key`` without adding it, or None if unseen."""
@@ -183,7 +184,8 @@ class QTable:
         """Return a table holding row ``q[i]`` for state ``states[i]``."""
         table = cls(q.shape[1], initial_value)
         for state, values in zip(states, q, strict=True):
-            table._values[table.index(tuple(state.tolist()))] = values
+            sid = table.index(tuple(state.tolist()))  # first: it may replace the array
+            table._values[sid] = values
         return table
 
 
