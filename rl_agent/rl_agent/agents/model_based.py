@@ -124,6 +124,9 @@ class ModelBasedAgent(Agent):
         actrate: actions per second: planning time per action is 1 / actrate.
         rollouts: UCT rollouts per action instead of the wall-clock budget (0: use the
             clock). A fixed count makes runs reproducible and faster than real time.
+        maxnodes: UCT's cap on the rows of its node table and of its prediction table; a
+            full table drops its least recently used half (0: as many as 32 MiB of
+            tables hold, 32768 for the car's 4 features and 7 actions).
         seed: seed of the agent's random stream (model, planner, exploration).
 
     Raises:
@@ -152,6 +155,7 @@ class ModelBasedAgent(Agent):
         epsilon: float = 0.1,
         actrate: float = 10.0,
         rollouts: int = 0,
+        maxnodes: int = 0,
         seed: SeedLike = None,
     ) -> None:
         learner = _choice(MODEL_NAMES, model, "model")
@@ -169,8 +173,9 @@ class ModelBasedAgent(Agent):
             raise ValueError(f"epsilon must be in [0, 1], got {epsilon}")
         if not 0 <= lambda_ <= 1:
             raise ValueError(f"lambda must be in [0, 1], got {lambda_}")
-        if history < 0 or nstates < 0 or rollouts < 0 or nmodels < 1:
-            raise ValueError("history, nstates and rollouts must be >= 0 and nmodels >= 1")
+        if history < 0 or nstates < 0 or rollouts < 0 or maxnodes < 0 or nmodels < 1:
+            raise ValueError("history, nstates, rollouts and maxnodes must be >= 0 and "
+                             "nmodels >= 1")
         if planner_kind == "mbs" and not history:
             raise ValueError("the mbs planner needs the known delay as history (>= 1)")
         if learner == "rmax" and history and planner_kind != "mbs":
@@ -184,7 +189,7 @@ class ModelBasedAgent(Agent):
             "model": model, "planner": planner, "explore": explore, "combo": combo,
             "nmodels": nmodels, "reltrans": reltrans, "history": history, "nstates": nstates,
             "bins": bins, "m": m, "v": v, "n": n, "gamma": gamma, "lambda": lambda_,
-            "epsilon": epsilon, "actrate": actrate, "rollouts": rollouts,
+            "epsilon": epsilon, "actrate": actrate, "rollouts": rollouts, "maxnodes": maxnodes,
             "seed": seed if isinstance(seed, int) else None,
         }
         self._learner = learner
@@ -244,6 +249,7 @@ class ModelBasedAgent(Agent):
                 discretizer=discretizer,
                 history=self.history_length,
                 delayed=self._planner_kind == "delayeduct",
+                max_nodes=o["maxnodes"],
                 seed=self.rng,
             )
         else:
