@@ -386,6 +386,19 @@ def test_node_cap_bounds_the_tables_and_keeps_the_recent_nodes():
         assert uct._values.keys.shape[0] == uct._preds.keys.shape[0] == 64
         # the root, used by every rollout, survived every eviction: all 6000 visits counted
         assert uct.counts(root)[0] == 1 + 6000
+    # the outcome pool stayed within its cap, and compaction kept every cached prediction
+    preds, walk = uct._preds, Walk()
+    assert preds.pool_p.size <= 8 * 64
+    cached = 0
+    for row in range(uct.stats.prediction_rows):
+        for action in np.flatnonzero(preds.off[row] >= 0):
+            start, size = preds.off[row, action], preds.size[row, action]
+            truth = walk.query(preds.keys[row], action)
+            assert preds.pool_s[start : start + size].tolist() == truth.next_states.tolist()
+            assert preds.pool_p[start : start + size].tolist() == truth.probs.tolist()
+            assert preds.reward[row, action] == truth.reward
+            cached += 1
+    assert cached > 32
     with pytest.raises(ValueError, match="max_nodes"):
         walker(43)
 

@@ -509,37 +509,33 @@ def _search(model, use_packed, cfg, values, preds, path, counters, root_x, root_
 
 
 @numba.njit(nogil=True, cache=True)
-def _compact_pool(preds, n_rows, generation):
-    """Move the outcomes of every current prediction to the pool's start; return their count.
-
-    Predictions of rows checked at an older generation are dropped. Moves run in pool
-    order, so that each one copies downwards, in place.
-    """
-    n_act = preds.off.shape[1]
+def _live_outcomes(preds, n_rows, generation):
+    """Drop the predictions of rows checked at an older generation; count the others' outcomes."""
     live = 0
     for row in range(n_rows):
-        for a in range(n_act):
-            if preds.checked[row] < generation:
-                preds.off[row, a] = -1
+        if preds.checked[row] < generation:
+            preds.off[row, :] = -1
+        for a in range(preds.off.shape[1]):
             if preds.off[row, a] >= 0:
-                live += 1
-    where = np.empty(live, dtype=np.int64)
-    flat = np.empty(live, dtype=np.int64)
-    i = 0
-    for row in range(n_rows):
-        for a in range(n_act):
-            if preds.off[row, a] >= 0:
-                where[i], flat[i] = preds.off[row, a], row * n_act + a
-                i += 1
+                live += preds.size[row, a]
+    return live
+
+
+@numba.njit(nogil=True, cache=True)
+def _compact_pool(preds, n_rows, pool_s, pool_p):
+    """Copy every cached prediction's outcomes, row by row, to the start of a new pool.
+
+    Returns the number of outcomes copied.
+    """
     pos = 0
-    for j in np.argsort(where):
-        row, a = flat[j] // n_act, flat[j] % n_act
-        start, m = preds.off[row, a], preds.size[row, a]
-        for s in range(m):
-            preds.pool_s[pos + s] = preds.pool_s[start + s]
-            preds.pool_p[pos + s] = preds.pool_p[start + s]
-        preds.off[row, a] = pos
-        pos += m
+    for row in range(n_rows):
+        for a in range(preds.off.shape[1]):
+            start, m = preds.off[row, a], preds.size[row, a]
+            if start >= 0:
+                pool_s[pos : pos + m] = preds.pool_s[start : start + m]
+                pool_p[pos : pos + m] = preds.pool_p[start : start + m]
+                preds.off[row, a] = pos
+                pos += m
     return pos
 
 
@@ -860,34 +856,31 @@ class UCT(Planner):
         return table, recent
 
     def _make_pool_room(self, need: int) -> None:
-        """Make the pool take ``need`` more outcomes.
+        """Make the pool take ``need`` more outcomes: a new pool with the current ones only.
 
-        Compacts it first; grows it if less than half would then be free, up to its cap;
-        at the cap, drops the predictions of the least recently used half of the rows.
+        The new pool is twice as large (up to its cap) if the current outcomes would fill
+        more than half of it; at the cap, the least recently used half of the rows drop
+        their predictions instead.
         """
         c = self._counters[0]
         preds = self._preds
         n_rows = int(c["n_preds"])
         generation = int(c["generation"])
-        c["pool_used"] = _compact_pool(preds, n_rows, generation)
+        live = _live_outcomes(preds, n_rows, generation)
         size = preds.pool_p.size
-        if c["pool_used"] + need > size // 2 and size >= self._pool_cap:
-            recent = np.argsort(preds.used[:n_rows], kind="stable")
-            preds.off[recent[: n_rows // 2]] = -1
-            c["pool_used"] = _compact_pool(preds, n_rows, generation)
+        if live + need > size // 2 and size >= self._pool_cap:
+            least_recent = np.argsort(preds.used[:n_rows], kind="stable")[: n_rows // 2]
+            preds.off[least_recent] = -1
+            live = _live_outcomes(preds, n_rows, generation)
             c["evictions"] += 1
-        wanted = size
-        while c["pool_used"] + need > wanted // 2 and wanted < self._pool_cap:
-            wanted = min(2 * wanted, self._pool_cap)
-        while c["pool_used"] + need > wanted:  # a prediction larger than the cap allows
-            wanted *= 2
-        if wanted != size:
-            used = int(c["pool_used"])
-            pool_s = np.zeros((wanted, self._n_features))
-            pool_p = np.zeros(wanted)
-            pool_s[:used] = preds.pool_s[:used]
-            pool_p[:used] = preds.pool_p[:used]
-            self._preds = preds._replace(pool_s=pool_s, pool_p=pool_p)
+        while live + need > size // 2 and size < self._pool_cap:
+            size = min(2 * size, self._pool_cap)
+        while live + need > size:  # a prediction larger than the cap allows
+            size *= 2
+        pool_s = np.empty((size, self._n_features))
+        pool_p = np.empty(size)
+        c["pool_used"] = _compact_pool(preds, n_rows, pool_s, pool_p)
+        self._preds = preds._replace(pool_s=pool_s, pool_p=pool_p)
 
     def _ask_model(self, row: int, action: int) -> None:
         """Store the model's prediction for the prediction row ``row`` and ``action``."""
