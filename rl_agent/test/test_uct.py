@@ -8,7 +8,15 @@ from conftest import taxi_optimal_steps
 from rl_agent.models.factored import FactoredModel
 from rl_agent.models.model import Model, Prediction
 from rl_agent.planners.base import Discretizer
-from rl_agent.planners.uct import MIN_VISITS, UCT, _hash, _rehash, _snap
+from rl_agent.planners.uct import (
+    MIN_VISITS,
+    POOL_PER_ROW,
+    TABLE_BUDGET,
+    UCT,
+    _hash,
+    _rehash,
+    _snap,
+)
 from rl_env.envs.taxi import Taxi
 
 GAMMA = 0.9
@@ -401,6 +409,20 @@ def test_node_cap_bounds_the_tables_and_keeps_the_recent_nodes():
     assert cached > 32
     with pytest.raises(ValueError, match="max_nodes"):
         walker(43)
+
+
+@pytest.mark.parametrize("k, delayed", [(0, False), (2, False), (2, True)])
+def test_default_cap_fills_the_table_budget(k, delayed):
+    """The default cap is the largest power of 2 whose full tables fit TABLE_BUDGET."""
+    uct = UCT(7, history=k, delayed=delayed, seed=0)
+    uct.set_model(Chain())
+    uct._allocate(4)  # car-sized states: 4 features, 7 actions
+    tables = (uct._values, uct._preds._replace(pool_s=np.zeros((0, 4)), pool_p=np.zeros(0)))
+    per_row = sum(a.nbytes for t in tables for a in t) / uct._values.keys.shape[0]
+    per_row += POOL_PER_ROW * 8 * (4 + 1)  # the pool's outcome states and probabilities
+    cap = uct.max_nodes
+    assert cap & (cap - 1) == 0
+    assert cap * per_row <= TABLE_BUDGET < 2 * cap * per_row
 
 
 def test_tiny_cap_still_finds_the_optimal_action():

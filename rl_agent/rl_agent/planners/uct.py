@@ -583,8 +583,8 @@ class UCT(Planner):
             ``delayeduct``); otherwise a node is a state, its values shared by every
             history (the release's ``uct``).
         max_nodes: rows each of the node table and the prediction table holds at most
-            (0: as many as :data:`TABLE_BUDGET` allows, :func:`default_max_nodes`; 65,536
-            for the car's 4 features and 7 actions); at least ``2 * (max_depth + 2)``.
+            (0: as many as :data:`TABLE_BUDGET` allows, :func:`default_max_nodes`: 32,768
+            for 4 features and 7 actions, about 26 MB); at least :func:`min_nodes`.
         clock: the clock that ``max_time`` is measured on.
         seed: seed of the planner's random stream.
 
