@@ -7,6 +7,7 @@ learning and planning in parallel) builds on it in ``rl_agent.realtime``.
 
 from __future__ import annotations
 
+import time
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -25,6 +26,7 @@ from rl_agent.planners.policy_iteration import PolicyIteration
 from rl_agent.planners.sweeping import PrioritizedSweeping
 from rl_agent.planners.uct import UCT
 from rl_agent.planners.value_iteration import ValueIteration
+from rl_agent.realtime import RealTimePlanner
 from rl_common import Agent, EnvDescription, Experience
 from rl_common.seeding import SeedLike, make_rng
 
@@ -40,8 +42,13 @@ PLANNER_NAMES = {
     "pi": "pi", "policyiteration": "pi",
     "sweeping": "sweeping", "prioritizedsweeping": "sweeping",
     "uct": "uct", "delayeduct": "delayeduct",
+    "paralleluct": "paralleluct", "realtimeuct": "paralleluct",
+    "delayedparalleluct": "delayedparalleluct",
     "mbs": "mbs",
 }
+
+#: Planners that are UCT (the parallel ones run it in a thread).
+UCT_KINDS = ("uct", "delayeduct", "paralleluct", "delayedparalleluct")
 
 #: The ``format`` of a saved model-based agent's header, and its version.
 FORMAT = "texplore-modelbased"
@@ -101,7 +108,9 @@ class ModelBasedAgent(Agent):
         model: ``c45tree`` (alias ``tree``, ``texplore``), ``m5tree``, ``stump``,
             ``linearsplits`` (factored forests) or ``tabular`` (alias ``rmax``: R-MAX counts).
         planner: ``uct``, ``delayeduct`` (UCT whose search nodes are the state plus the
-            history), ``vi``/``valueiteration``, ``pi``/``policyiteration``,
+            history), ``paralleluct`` (alias ``realtimeuct``: UCT and model learning in
+            threads beside the acting thread, :mod:`rl_agent.realtime`; the release's
+            default), ``delayedparalleluct``, ``vi``/``valueiteration``, ``pi``/``policyiteration``,
             ``sweeping``/``prioritizedsweeping``, or ``mbs`` (model-based simulation of a
             known action delay of ``history`` steps, planning with value iteration).
         explore: exploration, one of :data:`rl_agent.models.exploration.MODES`.
@@ -123,7 +132,12 @@ class ModelBasedAgent(Agent):
         epsilon: exploration rate of ``epsilongreedy``.
         actrate: actions per second: planning time per action is 1 / actrate.
         rollouts: UCT rollouts per action instead of the wall-clock budget (0: use the
-            clock). A fixed count makes runs reproducible and faster than real time.
+            clock). A fixed count makes runs reproducible and faster than real time
+            (with ``paralleluct``: each action waits for that many rollouts from its state;
+            faster than real time, but not bit-reproducible).
+        immediate: ``paralleluct`` only: return each action at once with the best found so
+            far (planning goes on between states) instead of 1 / actrate after the step
+            began (the release's behaviour).
         maxnodes: UCT's cap on the rows of its node table and of its prediction table; a
             full table drops its least recently used half (0: as many as 32 MiB of
             tables hold, 32768 for the car's 4 features and 7 actions).
@@ -156,6 +170,7 @@ class ModelBasedAgent(Agent):
         actrate: float = 10.0,
         rollouts: int = 0,
         maxnodes: int = 0,
+        immediate: bool = False,
         seed: SeedLike = None,
     ) -> None:
         learner = _choice(MODEL_NAMES, model, "model")
@@ -180,8 +195,8 @@ class ModelBasedAgent(Agent):
             raise ValueError("the mbs planner needs the known delay as history (>= 1)")
         if learner == "rmax" and history and planner_kind != "mbs":
             raise ValueError("the tabular (R-MAX) model does not take a history: use a tree")
-        if history and planner_kind not in ("uct", "delayeduct", "mbs"):
-            raise ValueError("a history (delayed domains) needs the uct, delayeduct or mbs planner")
+        if history and planner_kind not in UCT_KINDS + ("mbs",):
+            raise ValueError("a history (delayed domains) needs a uct planner or mbs")
         if history and planner_kind != "mbs" and explore not in ("greedy", "epsilongreedy"):
             raise ValueError(f"explore {explore!r} does not take a history yet: use greedy")
         self.description = description
@@ -190,7 +205,7 @@ class ModelBasedAgent(Agent):
             "nmodels": nmodels, "reltrans": reltrans, "history": history, "nstates": nstates,
             "bins": bins, "m": m, "v": v, "n": n, "gamma": gamma, "lambda": lambda_,
             "epsilon": epsilon, "actrate": actrate, "rollouts": rollouts, "maxnodes": maxnodes,
-            "seed": seed if isinstance(seed, int) else None,
+            "immediate": immediate, "seed": seed if isinstance(seed, int) else None,
         }
         self._learner = learner
         self._planner_kind = planner_kind
@@ -203,6 +218,7 @@ class ModelBasedAgent(Agent):
         self.model: Model
         self.planner: Planner
         self.model, self.planner = self._build()
+        self._realtime = self._start_threads()
         self._log: list[tuple[Experience, tuple[int, ...]]] = []
         self._restart()
 
@@ -238,7 +254,7 @@ class ModelBasedAgent(Agent):
             )
         discretizer = make_discretizer(d.min_state, d.max_state, o["nstates"], o["bins"])
         planner: Planner
-        if self._planner_kind in ("uct", "delayeduct"):
+        if self._planner_kind in UCT_KINDS:
             planner = UCT(
                 d.num_actions,
                 gamma=gamma,
@@ -248,7 +264,7 @@ class ModelBasedAgent(Agent):
                 max_time=None if o["rollouts"] else 1.0 / o["actrate"],
                 discretizer=discretizer,
                 history=self.history_length,
-                delayed=self._planner_kind == "delayeduct",
+                delayed=self._planner_kind.startswith("delayed"),
                 max_nodes=o["maxnodes"],
                 seed=self.rng,
             )
@@ -261,6 +277,14 @@ class ModelBasedAgent(Agent):
         planner.set_model(model)
         return model, planner
 
+    def _start_threads(self) -> RealTimePlanner | None:
+        """Start the model-learning and planning threads of the parallel planners."""
+        if not self._planner_kind.endswith("paralleluct"):
+            return None
+        o = self.options
+        return RealTimePlanner(self.model, self.planner, period=1.0 / o["actrate"],
+                               wait=not o["immediate"], rollouts=o["rollouts"])
+
     def _restart(self) -> None:
         """Forget the current episode."""
         self._history: list[int] = []
@@ -268,9 +292,11 @@ class ModelBasedAgent(Agent):
         self._prev_action = 0
         self._prev_history: tuple[int, ...] = ()
 
-    def _act(self, state: np.ndarray) -> int:
+    def _act(self, state: np.ndarray, started: float) -> int:
         if self.explore == "epsilongreedy" and self.rng.random() < self.epsilon:
             action = int(self.rng.integers(self.num_actions))
+        elif self._realtime is not None:
+            action = self._realtime.act(state, tuple(self._history), started)
         else:
             action = int(self.planner.best_action(state, tuple(self._history)))
         self._prev_state = np.asarray(state, dtype=np.float64).copy()
@@ -292,8 +318,14 @@ class ModelBasedAgent(Agent):
     def _train(
         self, experiences: Sequence[Experience], histories: Sequence[tuple[int, ...]]
     ) -> None:
-        """Train the model, show the planner the experiences, re-plan if the model changed."""
+        """Train the model, show the planner the experiences, re-plan if the model changed.
+
+        With a parallel planner the experiences go to the model thread's queue instead.
+        """
         self._log.extend(zip(experiences, histories, strict=True))
+        if self._realtime is not None:
+            self._realtime.submit(experiences, histories)
+            return
         if isinstance(self.model, FactoredModel):
             changed = self.model.update(experiences, histories)
         else:
@@ -305,14 +337,16 @@ class ModelBasedAgent(Agent):
 
     def first_action(self, state: np.ndarray) -> int:
         """Start an episode (history zeroed) and return the planned action."""
+        started = time.perf_counter()
         self._history = []
         self.planner.set_first()
-        return self._act(state)
+        return self._act(state, started)
 
     def next_action(self, reward: float, state: np.ndarray) -> int:
         """Learn from the last step, re-plan if the model changed, return the next action."""
+        started = time.perf_counter()
         self._learn(reward, state, False)
-        return self._act(state)
+        return self._act(state, started)
 
     def last_action(self, reward: float) -> None:
         """Learn from the step that ended the episode."""
@@ -391,8 +425,16 @@ class ModelBasedAgent(Agent):
                 f"this agent uses {self.history_length}"
             )
         experiences, histories = _parse_log(where, arrays, d.num_actions, d.num_states)
+        self.close()
         self.model, self.planner = self._build()
+        self._realtime = self._start_threads()
         self._log = []
         self._restart()
         if experiences:
             self._train(experiences, histories)
+
+    def close(self) -> None:
+        """Stop and join the parallel planner's threads (if any)."""
+        if self._realtime is not None:
+            self._realtime.close()
+            self._realtime = None

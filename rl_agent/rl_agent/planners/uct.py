@@ -49,7 +49,7 @@ import numba
 import numpy as np
 
 from rl_agent.models.factored import FactoredModel
-from rl_agent.models.model import Model
+from rl_agent.models.model import Model, unknown_prediction
 from rl_agent.models.packed import PackedModel, query_packed
 from rl_agent.planners.base import Discretizer, Planner
 from rl_common.seeding import SeedLike, make_rng
@@ -642,6 +642,8 @@ class UCT(Planner):
         self._n_features = -1
         self._counters = np.zeros(1, dtype=COUNTERS)
         self._pool_cap = 0
+        self._snapshot: PackedModel | None = None
+        self._snapshot_mode = False
 
     def set_model(self, model: Model) -> None:
         """Plan on ``model`` from now on (a model change: keeps the Q values)."""
@@ -680,18 +682,12 @@ class UCT(Planner):
             RuntimeError: if no model was set.
             ValueError: for a state of the wrong length or a history action out of range.
         """
-        if self.model is None:
-            raise RuntimeError("set_model must be called before best_action")
-        root_x, root_h = self._root(state, history)
-        start = self.clock()
+        root_x, root_h = self._begin(state, history)
         c = self._counters[0]
-        if c["active"]:  # a rollout interrupted by an exception: drop it
-            self._values.onpath[:] = 0
-            c["active"] = 0
-        c["rollouts"] = 0
         if self.max_time is None:
             self._run(root_x, root_h, self.max_rollouts)
         else:
+            start = self.clock()
             chunk = 1
             while c["rollouts"] < self.max_rollouts:
                 done = int(c["rollouts"])
@@ -703,9 +699,55 @@ class UCT(Planner):
                 rate = (done + chunk) / max(elapsed, 1e-9)
                 chunk = max(1, min(4 * chunk, int(rate * left / 4)))
         self.last_rollouts = int(c["rollouts"])
+        return self.greedy_action(state, history)
+
+    def search(self, state: np.ndarray, history: Sequence[int], rollouts: int) -> None:
+        """Run ``rollouts`` rollouts from ``state`` and choose nothing (the planning thread).
+
+        Raises:
+            RuntimeError: if no model was set.
+            ValueError: as :meth:`best_action`.
+        """
+        root_x, root_h = self._begin(state, history)
+        self._run(root_x, root_h, rollouts)
+        self.last_rollouts = int(self._counters[0]["rollouts"])
+
+    def greedy_action(self, state: np.ndarray, history: Sequence[int] = ()) -> int:
+        """Return argmax Q of ``state``'s node (ties at random), searching nothing.
+
+        A state the search never reached gets a uniformly random action.
+
+        Raises:
+            ValueError: as :meth:`best_action`.
+        """
         q = self.q_values(state, history)
+        if q is None:
+            return int(self.rng.integers(self.num_actions))
         ties = np.flatnonzero(q >= q.max() - TIE)
         return int(self.rng.choice(ties))
+
+    def plan_on_packed(self, packed: PackedModel | None) -> None:
+        """Plan on this immutable packed model from now on (a model change, O(1)).
+
+        The real-time planner's model thread publishes a :class:`FactoredModel`'s packed
+        forests; the search then never touches the live model, which trains meanwhile.
+        None (no experience yet) plans on the untrained model's answer: stay in place.
+        """
+        self._snapshot = packed
+        self._snapshot_mode = True
+        self.plan_on_new_model()
+
+    def _begin(self, state: np.ndarray, history: Sequence[int]) -> tuple[np.ndarray, np.ndarray]:
+        """Check the root and start a new batch of rollouts; return its state and history."""
+        if self.model is None and not self._snapshot_mode:
+            raise RuntimeError("set_model must be called before planning")
+        root_x, root_h = self._root(state, history)
+        c = self._counters[0]
+        if c["active"]:  # a rollout interrupted by an exception: drop it
+            self._values.onpath[:] = 0
+            c["active"] = 0
+        c["rollouts"] = 0
+        return root_x, root_h
 
     def q_values(self, state: np.ndarray, history: Sequence[int] = ()) -> np.ndarray | None:
         """Return a copy of the Q values of ``state``'s node (None if it was never seen)."""
@@ -886,7 +928,9 @@ class UCT(Planner):
         """Store the model's prediction for the prediction row ``row`` and ``action``."""
         n = self._n_features
         state = self._preds.keys[row, :n].copy()
-        if self.history:
+        if self._snapshot_mode:  # no model published yet (never the live one: it trains)
+            prediction = unknown_prediction(state)
+        elif self.history:
             past = tuple(int(h) for h in self._preds.keys[row, n:] if h >= 0)
             prediction = self.model.query(state, action, past)
         else:
@@ -900,9 +944,13 @@ class UCT(Planner):
                float(prediction.terminal), c)
 
     def _run(self, root_x: np.ndarray, root_h: np.ndarray, target: int) -> None:
-        model = self.model
-        use_packed = isinstance(model, FactoredModel) and model.reward_forest.n_examples > 0
-        packed = model.packed if use_packed else _EMPTY_PACK
+        if self._snapshot_mode:
+            use_packed = self._snapshot is not None
+            packed = self._snapshot if use_packed else _EMPTY_PACK
+        else:
+            model = self.model
+            use_packed = isinstance(model, FactoredModel) and model.reward_forest.n_examples > 0
+            packed = model.packed if use_packed else _EMPTY_PACK
         c = self._counters[0]
         while True:
             status = _search(packed, use_packed, self._cfg, self._values, self._preds,

@@ -1,0 +1,292 @@
+"""Real-time planning: model learning and UCT planning in threads beside the acting thread.
+
+The paper's RTMBA architecture (section 3.1). Three threads share lock-guarded state:
+
+- acting (the caller: the agent node's callback or the runner's loop): :meth:`submit`
+  queues each experience for the model and returns at once; :meth:`act` moves the
+  planning root to the new state and returns the greedy action of the search at its
+  deadline. It never waits on learning, and on planning only for the end of one short
+  chunk of rollouts (``chunk_seconds``).
+- model learning: takes every queued experience, trains the model, and publishes the
+  result for the planner by reference swap: a :class:`FactoredModel` publishes its packed
+  forests (an immutable :class:`~rl_agent.models.packed.PackedModel` plus its generation),
+  so the planner never waits on training and never sees a half-built model; any other
+  model is updated under the model lock, which the planner holds while it asks that model.
+- planning: runs UCT rollouts from the latest root against the latest published model,
+  one chunk at a time; it alone touches the search tables (the acting thread reads the
+  root's values under the search lock, between chunks). A new model generation is taken
+  between chunks: :meth:`UCT.plan_on_new_model` is O(1), caps and cached predictions are
+  re-validated lazily.
+
+Timing modes: ``wait=True`` (the release's behaviour) returns the action ``period``
+seconds after the step began; ``wait=False`` returns at once with the best action found so
+far, planning going on between states (for a robot that publishes at its own rate).
+
+An exception in a background thread stops the agent: the next :meth:`act` or
+:meth:`submit` raises it as :class:`~rl_agent.realtime.workers.WorkerError`.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from rl_agent.models.factored import FactoredModel
+from rl_agent.models.model import Model
+from rl_agent.planners.uct import UCT
+from rl_agent.realtime.workers import Worker
+from rl_common import Experience
+
+
+@dataclass(frozen=True)
+class RealTimeStats:
+    """Cumulative figures of the background threads.
+
+    Attributes:
+        rollouts: rollouts the planning thread finished.
+        planner_cpu: CPU seconds of the planning thread.
+        updates: model updates (batches of queued experiences trained on).
+        changes: updates that changed the model (a new generation published).
+        update_seconds: wall seconds of each update, in order (train and publish).
+        learner_cpu: CPU seconds of the model-learning thread.
+    """
+
+    rollouts: int
+    planner_cpu: float
+    updates: int
+    changes: int
+    update_seconds: tuple[float, ...]
+    learner_cpu: float
+
+
+class RealTimePlanner:
+    """Trains ``model`` and plans with ``planner`` in two threads (see the module docstring).
+
+    Args:
+        model: the model to learn; the planner must plan on it (``planner.set_model``).
+        planner: a UCT planner.
+        period: seconds per action (1 / actrate).
+        wait: return each action ``period`` after its step began (True) or at once.
+        rollouts: if > 0, each action instead waits until this many rollouts were run from
+            its state (faster than real time when planning is quick; not bit-reproducible,
+            as the model thread's timing varies).
+        chunk_seconds: planning time between two looks at the root and the model (the
+            acting thread waits at most about this long for the search tables).
+        clock: the monotonic clock of the deadlines.
+
+    Raises:
+        ValueError: for a non-positive ``period`` or ``chunk_seconds``.
+    """
+
+    def __init__(
+        self,
+        model: Model,
+        planner: UCT,
+        *,
+        period: float,
+        wait: bool = True,
+        rollouts: int = 0,
+        chunk_seconds: float = 0.002,
+        clock: Callable[[], float] = time.perf_counter,
+    ) -> None:
+        if period <= 0 or chunk_seconds <= 0 or rollouts < 0:
+            raise ValueError("need period > 0, chunk_seconds > 0 and rollouts >= 0")
+        self.model = model
+        self.planner = planner
+        self.period = float(period)
+        self.wait = bool(wait)
+        self.rollouts = int(rollouts)
+        self.chunk_seconds = float(chunk_seconds)
+        self.clock = clock
+        self._packs = isinstance(model, FactoredModel)
+        self._model_lock = threading.Lock()
+        self._search_lock = threading.Lock()
+        self._state_lock = threading.Lock()
+        self._queue: list[tuple[Experience, tuple[int, ...]]] = []
+        self._queued = threading.Condition(self._state_lock)
+        self._root: tuple[np.ndarray, tuple[int, ...]] | None = None
+        self._root_rollouts = 0  # rollouts run from the current root
+        self._progress = threading.Condition(self._state_lock)
+        self._root_set = threading.Event()
+        self._training = False
+        self._published: object = None
+        self._rollouts = 0
+        self._planner_cpu = 0.0
+        self._updates = 0
+        self._changes = 0
+        self._update_seconds: list[float] = []
+        self._learner_cpu = 0.0
+        if self._packs:  # plan on what the model knows now (None: nothing yet)
+            self._published = model.packed if model.reward_forest.n_examples else None
+            self.planner.plan_on_packed(self._published)
+        self._taken = self._published
+        self._workers = (
+            Worker("model learning", self._learn_loop, wake=self._wake_learner),
+            Worker("planning", self._plan_loop, wake=self._root_set.set),
+        )
+        for worker in self._workers:
+            worker.start()
+
+    # -- the acting thread ------------------------------------------------------------
+
+    def submit(
+        self, experiences: Sequence[Experience], histories: Sequence[tuple[int, ...]]
+    ) -> None:
+        """Queue experiences (with the history before each) for the model thread.
+
+        Raises:
+            WorkerError: if a background thread failed.
+        """
+        self.check()
+        with self._queued:
+            self._queue.extend(zip(experiences, histories, strict=True))
+            self._queued.notify()
+
+    def act(self, state: np.ndarray, history: Sequence[int], started: float) -> int:
+        """Move the root to ``state`` and return the search's action at the deadline.
+
+        ``started`` is the clock reading when the step began (the deadline is ``started +
+        period`` in the waiting mode).
+
+        Raises:
+            WorkerError: if a background thread failed.
+        """
+        self.check()
+        root = (np.asarray(state, dtype=np.float64).copy(), tuple(history))
+        with self._state_lock:
+            self._root, self._root_rollouts = root, 0
+        self._root_set.set()
+        if self.rollouts:
+            with self._progress:
+                while self._root_rollouts < self.rollouts and not self._stopped():
+                    self._progress.wait(0.05)
+            self.check()
+        elif self.wait:
+            left = started + self.period - self.clock()
+            if left > 0:
+                time.sleep(left)
+            self.check()
+        with self._search_lock:
+            return self.planner.greedy_action(*root)
+
+    def check(self) -> None:
+        """Raise the error of a failed background thread, if any.
+
+        Raises:
+            WorkerError: from the thread's exception.
+        """
+        for worker in self._workers:
+            worker.check()
+
+    def drain(self, timeout: float = 30.0) -> None:
+        """Wait until every queued experience was trained on (for tests and saving).
+
+        Raises:
+            TimeoutError: if the queue is not empty within ``timeout`` seconds.
+            WorkerError: if a background thread failed.
+        """
+        end = time.monotonic() + timeout
+        while True:
+            self.check()
+            with self._state_lock:
+                if not self._queue and not self._training:
+                    return
+            if time.monotonic() > end:
+                raise TimeoutError("the model thread did not finish its queue in time")
+            time.sleep(0.001)
+
+    @property
+    def stats(self) -> RealTimeStats:
+        """The background threads' figures so far (see :class:`RealTimeStats`)."""
+        with self._state_lock:
+            return RealTimeStats(self._rollouts, self._planner_cpu, self._updates,
+                                 self._changes, tuple(self._update_seconds), self._learner_cpu)
+
+    def close(self) -> None:
+        """Stop and join both threads (idempotent)."""
+        for worker in self._workers:
+            worker.stop()
+        with self._progress:
+            self._progress.notify_all()
+
+    def _stopped(self) -> bool:
+        return any(worker.stopping.is_set() for worker in self._workers)
+
+    # -- the model-learning thread -----------------------------------------------------
+
+    def _wake_learner(self) -> None:
+        with self._queued:
+            self._queued.notify_all()
+
+    def _learn_loop(self, stop: threading.Event) -> None:
+        cpu0 = time.thread_time()
+        while not stop.is_set():
+            with self._queued:
+                while not self._queue and not stop.is_set():
+                    self._queued.wait()
+                batch, self._queue = self._queue, []
+                self._training = bool(batch)
+            if not batch:
+                continue
+            start = self.clock()
+            experiences = [e for e, _ in batch]
+            histories = [h for _, h in batch]
+            if self._packs:
+                changed = self.model.update(experiences, histories)
+                packed = self.model.packed if changed else None
+            else:
+                with self._model_lock:
+                    changed = self.model.update(experiences)
+                packed = None
+            with self._state_lock:
+                if changed:
+                    self._published = packed if self._packs else object()
+                    self._changes += 1
+                self._updates += 1
+                self._update_seconds.append(self.clock() - start)
+                self._learner_cpu = time.thread_time() - cpu0
+                self._training = False
+            self._root_set.set()
+
+    # -- the planning thread -----------------------------------------------------------
+
+    def _plan_loop(self, stop: threading.Event) -> None:
+        cpu0 = time.thread_time()
+        chunk = 1
+        while not stop.is_set():
+            with self._state_lock:
+                root, published = self._root, self._published
+            if root is None:
+                self._root_set.wait(0.05)
+                self._root_set.clear()
+                continue
+            with self._search_lock:
+                if published is not self._taken:
+                    self._taken = published
+                    if self._packs:
+                        self.planner.plan_on_packed(published)
+                    else:
+                        self.planner.plan_on_new_model()
+                start = self.clock()
+                if self._packs:
+                    self.planner.search(*root, chunk)
+                else:
+                    with self._model_lock:
+                        self.planner.search(*root, chunk)
+                elapsed = self.clock() - start
+                done = self.planner.last_rollouts
+            with self._progress:
+                if self._root is root:
+                    self._root_rollouts += done
+                    self._progress.notify_all()
+                self._rollouts += done
+                self._planner_cpu = time.thread_time() - cpu0
+            # aim each chunk at chunk_seconds
+            if elapsed < self.chunk_seconds / 2:
+                chunk = min(2 * chunk, 1 << 16)
+            elif elapsed > self.chunk_seconds and chunk > 1:
+                chunk //= 2
