@@ -8,6 +8,7 @@
   <license>BSD-3-Clause</license>
 
   <exec_depend>python3-numpy</exec_depend>
+  <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>rl_msgs</exec_depend>
 

@@ -1,14 +1,19 @@
 """The installed env and agent executables, started as separate processes."""
 
 import re
+import signal
+import subprocess
 import time
 
 import pytest
 
+from rl_agent.registry import AGENTS, agent_options
 from rl_common.testing import NodeProcess, executable
+from rl_env import registry
 
 ENV = executable("rl_env", "env")
 AGENT = executable("rl_agent", "agent")
+EXPERIMENT = executable("rl_experiment", "experiment")
 
 
 def ros_args(**params):
@@ -25,12 +30,17 @@ def episode_rewards(output, pattern):
 def test_agent_and_env_run_episodes_and_stop():
     with NodeProcess([ENV, *ros_args(env="taxi", seed=2)]) as env:
         env.wait_for("serving 'Taxi'")
-        with NodeProcess([AGENT, *ros_args(agent="random", seed=2, episodes=2)]) as agent:
+        # an integer for a float option is taken (alpha:=1 is alpha 1.0)
+        agent_args = ros_args(agent="qlearner", seed=2, episodes=2, alpha=1)
+        with NodeProcess([AGENT, *agent_args]) as agent:
             assert agent.wait(60) == 0, agent.output
-        env.wait_for("episode 1 ended", timeout=10)
+        env.wait_for("episode 2 ended", timeout=10)
     agent_rewards = episode_rewards(agent.output, r"Episode \d+ reward: (-?[\d.]+)")
     env_rewards = episode_rewards(env.output, r"episode \d+ ended: reward (-?[\d.]+)")
     assert len(agent_rewards) == 2 and agent_rewards == env_rewards[:2]
+    # episodes count from 1, as in the experiment runner's CSV files
+    assert re.findall(r"Episode (\d+) reward", agent.output) == ["1", "2"]
+    assert re.findall(r"episode (\d+) ended", env.output)[:2] == ["1", "2"]
     assert "finished 2 episodes" in agent.output
     # a taxi episode ends with the +20 put-down, after at least two moves and a pick-up
     assert all(r <= 20 - 3 for r in agent_rewards)
@@ -42,10 +52,10 @@ def test_texplore_agent_node_learns_over_ros():
         env.wait_for("serving 'Gymnasium FrozenLake-v1'")
         agent_args = ros_args(agent="texplore", seed=1, episodes=3, rollouts=100)
         with NodeProcess([AGENT, *agent_args]) as agent:
-            assert agent.wait(120) == 0, agent.output
+            assert agent.wait(300) == 0, agent.output  # numba may compile first
     rewards = episode_rewards(agent.output, r"Episode \d+ reward: (-?[\d.]+)")
     assert len(rewards) == 3 and all(r in (0.0, 1.0) for r in rewards)
-    env.wait_for("episode 2 ended")
+    env.wait_for("episode 3 ended")
 
 
 def test_late_agent_still_gets_description_and_state():
@@ -64,11 +74,88 @@ def test_late_agent_still_gets_description_and_state():
         ([ENV, *ros_args(stochastic=3)], "stochastic"),
         ([AGENT, *ros_args(agent="nope")], "unknown agent 'nope'; valid names:"),
         ([AGENT, *ros_args(episodes=-1)], "episodes must be >= 0"),
+        ([AGENT, *ros_args(steps=-5)], "steps must be >= 0"),
         ([AGENT, *ros_args(gamma=0.9)], "unknown parameter(s) gamma; valid parameters: agent,"),
+        ([ENV, "--ros-args", "-p", "env:="], "bad ROS arguments: Couldn't parse parameter"),
+        ([AGENT, "--ros-args", "--bogus"], "bad ROS arguments: ['--bogus']"),
+        ([ENV, "--env", "mcar"], "unexpected argument(s) --env mcar; parameters go after"),
+        ([AGENT, "extra", "--ros-args", "-p", "seed:=2"], "unexpected argument(s) extra"),
+        ([AGENT, *ros_args(agent="qlearner", alpha="fast")], "'alpha' of agent 'qlearner' must"),
+        # the agent's options are checked at start, before any environment exists
+        ([AGENT, *ros_args(agent="texplore", model="foo")], "unknown model 'foo'; valid:"),
+        ([AGENT, *ros_args(agent="texplore", planner="paralleluct")],
+         "unknown planner 'paralleluct'; valid:"),
+        ([AGENT, *ros_args(agent="texplore", gamma=1.5)], "gamma must be in (0, 1]"),
+        ([AGENT, *ros_args(agent="qlearner", bins="3,x")], "bins must be comma-separated"),
+        ([AGENT, *ros_args(agent="savedpolicy")], "agent 'savedpolicy' needs the filename"),
+        ([AGENT, *ros_args(agent="savedpolicy", filename="/no/such.npz")],
+         "agent 'savedpolicy': no file at filename '/no/such.npz'"),
     ],
 )
 def test_bad_parameters_give_one_line_error(command, message):
     with NodeProcess(command) as proc:
-        assert proc.wait(20) == 2
-    assert message in proc.output
-    assert "Traceback" not in proc.output
+        assert proc.wait(30) == 2
+    assert proc.output.count("\n") == 0 and message in proc.output, proc.output
+    assert proc.output.startswith(("env: error: ", "agent: error: "))
+
+
+def test_agent_that_cannot_act_in_the_environment_stops_with_one_line(tmp_path):
+    # bins for 2 features, the taxi has 4: only the real description shows it
+    with NodeProcess([ENV, *ros_args(env="taxi")]) as env:
+        env.wait_for("serving 'Taxi'")
+        with NodeProcess([AGENT, *ros_args(agent="qlearner", bins="3,3")]) as agent:
+            assert agent.wait(30) == 2
+    assert agent.output.splitlines()[-1].startswith(
+        "agent: error: agent 'qlearner' cannot act in 'Taxi': bins needs one count per feature"
+    ), agent.output
+    assert "Traceback" not in agent.output
+
+
+@pytest.mark.parametrize("flag", ["--help", "-h"])
+def test_help_of_every_executable(flag):
+    env_help = subprocess.run([ENV, flag], capture_output=True, text=True, timeout=60)
+    agent_help = subprocess.run([AGENT, flag], capture_output=True, text=True, timeout=60)
+    experiment_help = subprocess.run([EXPERIMENT, flag], capture_output=True, text=True,
+                                     timeout=60)
+    for result in (env_help, agent_help, experiment_help):
+        assert result.returncode == 0 and result.stderr == "", result.stderr
+        assert result.stdout.startswith("usage: ")
+    assert "serving" not in env_help.stdout and "waiting" not in agent_help.stdout
+    # every parameter, with its type and meaning
+    for name in ("gym_id (str, default '')", "env (str, default taxi)", "seed (int, default 1)"):
+        assert name in env_help.stdout
+    for name in registry.ENVIRONMENTS:
+        assert f"\n  {name} " in env_help.stdout
+        for option in registry.option_specs(name):
+            assert re.search(rf"\n  {option} \((bool|int|float|str)[,)]", env_help.stdout), option
+    for name in ("agent (str, default random)", "episodes (int, default 0)",
+                 "steps (int, default 0)", "seed (int, default 1)"):
+        assert name in agent_help.stdout
+    for name in AGENTS:
+        assert f"\n  {name} " in agent_help.stdout
+        for option in agent_options(name):
+            assert re.search(rf"\n  {option} \((bool|int|float|str)[,)]", agent_help.stdout), option
+    assert "alpha (float): " in agent_help.stdout
+
+
+def test_ctrl_c_while_the_agent_plans_stops_both_nodes_cleanly():
+    with NodeProcess([ENV, *ros_args(env="taxi")]) as env:
+        env.wait_for("serving 'Taxi'")
+        with NodeProcess([AGENT, *ros_args(agent="texplore", actrate=2.0)]) as agent:
+            agent.wait_for("agent 'texplore' ready")
+            time.sleep(1.0)  # in the middle of a half-second planning step
+            agent.proc.send_signal(signal.SIGINT)
+            assert agent.wait(20) == 130
+        env.proc.send_signal(signal.SIGTERM)
+        assert env.wait(20) == 143
+    for output in (agent.output, env.output):
+        assert "Traceback" not in output and "Failed to publish" not in output, output
+
+
+def test_step_budget_ends_a_domain_that_never_ends():
+    with NodeProcess([ENV, *ros_args(env="lightworld")]) as env:
+        env.wait_for("serving 'Light World")
+        with NodeProcess([AGENT, *ros_args(agent="random", steps=300)]) as agent:
+            assert agent.wait(60) == 0, agent.output
+    assert re.search(r"stopped after 300 actions \(steps\); episode 1 unfinished: reward "
+                     r"-?[\d.]+ in 300 actions", agent.output), agent.output

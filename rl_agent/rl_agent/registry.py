@@ -16,7 +16,10 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
+from pathlib import Path
 from typing import Any
+
+import numpy as np
 
 from rl_agent.agents.discretizing import Discretizing
 from rl_agent.agents.dyna import Dyna
@@ -40,6 +43,9 @@ class AgentSpec:
     #: whether the agent takes ``nstates``/``bins`` through the :class:`Discretizing` wrapper
     #: (the model-based agent plans on a grid itself).
     discretized: bool = False
+    #: the option naming a file that the agent loads when it is built (its sizes must match
+    #: the environment's), or "".
+    file_option: str = ""
 
 
 AGENTS: dict[str, AgentSpec] = {
@@ -50,7 +56,10 @@ AGENTS: dict[str, AgentSpec] = {
         Dyna, "Q-learning plus k replayed updates from a tabular model", discretized=True
     ),
     "savedpolicy": AgentSpec(
-        SavedPolicy, "acts greedily from a saved Q table (filename)", discretized=True
+        SavedPolicy,
+        "acts greedily from a saved Q table (filename)",
+        discretized=True,
+        file_option="filename",
     ),
     "modelbased": AgentSpec(ModelBasedAgent, "one C4.5 tree, greedy, UCT"),
     "texplore": AgentSpec(
@@ -75,8 +84,14 @@ def agent_options(name: str) -> dict[str, OptionSpec]:
     spec = lookup(AGENTS, name, "agent")
     options = option_specs(spec.cls)
     if spec.discretized:
-        options["nstates"] = OptionSpec("nstates", int, 0, arg="nstates")
-        options["bins"] = OptionSpec("bins", str, "", arg="bins")
+        options["nstates"] = OptionSpec(
+            "nstates", int, 0, arg="nstates",
+            help="bins per state feature: the agent learns on grid points (0: exact states).",
+        )
+        options["bins"] = OptionSpec(
+            "bins", str, "", arg="bins",
+            help='bins for each feature, comma-separated ("12,120,4,10"), instead of nstates.',
+        )
     for key, value in spec.preset.items():
         options[key] = replace(options[key], default=value)
     return options
@@ -99,3 +114,43 @@ def make_agent(name: str, description: EnvDescription, **options: Any) -> Agent:
     grid = make_discretizer(description.min_state, description.max_state, nstates, bins)
     agent = spec.cls(description, **chosen)
     return agent if grid is None else Discretizing(agent, grid)
+
+
+def check_agent(name: str, **options: Any) -> None:
+    """Check the agent ``name`` and its options as far as they go without an environment.
+
+    The agent is built for a stand-in environment (two actions, one feature in [0, 1], or
+    as many as ``bins`` lists) and closed, so that names, types, ranges and combinations
+    are checked by the code that uses them. An agent that loads a file when it is built
+    is not: its file is only required to exist (its sizes are checked against the real
+    environment).
+
+    Raises:
+        ValueError: for what :func:`make_agent` rejects, or a file option left empty.
+        TypeError: if an option has the wrong type.
+        FileNotFoundError: if the file to load does not exist.
+    """
+    spec = lookup(AGENTS, name, "agent")
+    chosen = validate(agent_options(name), {**spec.preset, **options}, f"agent {name!r}")
+    if spec.file_option:
+        path = chosen.get(spec.file_option, "")
+        if not path:
+            raise ValueError(
+                f"agent {name!r} needs the {spec.file_option} option: the file to load"
+            )
+        if not Path(path).is_file():
+            raise FileNotFoundError(f"agent {name!r}: no file at {spec.file_option} {path!r}")
+        return
+    bins = chosen.get("bins", "")
+    features = len(bins.split(",")) if bins else 1
+    stand_in = EnvDescription(
+        num_actions=2,
+        min_state=np.zeros(features),
+        max_state=np.ones(features),
+        max_reward=1.0,
+        reward_range=1.0,
+        episodic=True,
+        stochastic=False,
+        title="stand-in",
+    )
+    make_agent(name, stand_in, **options).close()

@@ -5,17 +5,26 @@ This is the only module of rl_common that imports rclpy and rl_msgs.
 
 from __future__ import annotations
 
+import os
+import re
+import signal
 import sys
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
+from pathlib import Path
+from typing import Any
 
 import numpy as np
 import rclpy
+from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.executors import ExternalShutdownException
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.signals import SignalHandlerOptions
+from rclpy.utilities import remove_ros_args
 
 from rl_common.experience import EnvDescription, Experience, as_state
+from rl_common.options import OptionSpec, coerce
 from rl_msgs.msg import (
     RLAction,
     RLEnvDescription,
@@ -153,6 +162,28 @@ def experiment_info_to_msg(episode: int, reward: float, actions: int) -> RLExper
     )
 
 
+def declare_options(
+    node: Node, specs: Mapping[str, OptionSpec], owner: str, defaults: Mapping[str, Any] = {}
+) -> dict[str, Any]:
+    """Declare one ROS parameter per option of ``specs``; return the checked values by name.
+
+    The parameters are dynamically typed and checked by :func:`rl_common.options.coerce`,
+    as every other way of setting an option is: an integer is accepted for a float
+    (``-p alpha:=1``), any other type mismatch is an error naming the option and the type.
+    ``defaults`` overrides the specs' defaults.
+
+    Raises:
+        TypeError: if a value has the wrong type.
+    """
+    dynamic = ParameterDescriptor(dynamic_typing=True)
+    values = {}
+    for name, spec in specs.items():
+        default = defaults.get(name, spec.default)
+        value = node.declare_parameter(name, default, dynamic).value
+        values[name] = coerce(spec, value, owner)
+    return values
+
+
 def reject_unknown_parameters(node: Node) -> None:
     """Fail if the command line or a params file set a parameter the node did not declare.
 
@@ -168,34 +199,117 @@ def reject_unknown_parameters(node: Node) -> None:
         raise ValueError(f"unknown parameter(s) {', '.join(unknown)}; valid parameters: {valid}")
 
 
-def run_node(make_node: Callable[[], Node], args: Sequence[str] | None = None) -> int:
-    """Init rclpy, build a node with ``make_node`` and spin it until shutdown.
+class NodeError(Exception):
+    """A node cannot go on (its agent rejects the environment, say): one line, exit code 2."""
 
-    A node ends the run early by calling ``rclpy.try_shutdown(context=self.context)``.
-    A ``ValueError``, ``TypeError`` or parameter error raised while building the node (a bad
-    parameter) is reported as one line on stderr with exit code 2, never as a traceback.
+
+class _Terminated(KeyboardInterrupt):
+    """SIGTERM arrived: the node stops as after Ctrl-C."""
+
+
+def _terminate(signum: int, frame: object) -> None:
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)
+    raise _Terminated
+
+
+#: Exit codes of :func:`run_node`.
+EXIT_DONE, EXIT_USAGE, EXIT_INTERRUPTED, EXIT_TERMINATED = 0, 2, 130, 143
+
+
+def _ros_arguments_error(exc: Exception) -> str:
+    text = str(exc).split("Failed to parse ROS arguments: ")[-1]
+    return re.split(r"\. Error: |, at /", text)[0]
+
+
+def command_line(argv: Sequence[str], usage: Callable[[str], str]) -> int | None:
+    """Answer ``--help``/``-h`` and reject arguments that are not ROS arguments.
+
+    A node takes its settings as ROS parameters only (``--ros-args -p NAME:=VALUE``);
+    anything else on its command line (``--env mcar``) would be ignored by rclpy.
 
     Returns:
-        The process exit code: 0 on a normal end or Ctrl-C, 2 on bad parameters.
+        None to go on, or the exit code: 0 after printing ``usage(prog)`` (``prog``: the
+        command's name) for ``--help``, 2
+        after one error line on stderr for a stray or malformed argument.
     """
-    rclpy.init(args=list(args) if args is not None else None)
+    prog = Path(argv[0]).name if argv else "node"
+    try:
+        stray = remove_ros_args(list(argv))[1:]
+    except RuntimeError as exc:  # rclpy's RCLError and UnknownROSArgsError
+        print(f"{prog}: error: bad ROS arguments: {_ros_arguments_error(exc)}", file=sys.stderr)
+        return EXIT_USAGE
+    if stray and stray[0] in ("-h", "--help"):
+        try:
+            print(usage(prog), flush=True)
+        except BrokenPipeError:  # `node --help | head`
+            os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return EXIT_DONE
+    if stray:
+        print(
+            f"{prog}: error: unexpected argument(s) {' '.join(stray)}; parameters go after "
+            f"--ros-args, as -p NAME:=VALUE (see {prog} --help)",
+            file=sys.stderr,
+        )
+        return EXIT_USAGE
+    return None
+
+
+def run_node(
+    make_node: Callable[[], Node], usage: Callable[[str], str], args: Sequence[str] | None = None
+) -> int:
+    """Check the command line, init rclpy, build a node with ``make_node`` and spin it.
+
+    ``args`` is the whole command line (``sys.argv`` when None); ``--help`` prints
+    ``usage(prog)`` (see :func:`command_line`). A node ends the run early by calling
+    ``rclpy.try_shutdown(context=self.context)``. A ``ValueError``, ``TypeError``,
+    ``OSError`` or parameter error raised while building the node (a bad parameter), or a
+    :class:`NodeError` raised while it runs, is reported as one line on stderr with exit
+    code 2, never as a traceback. Ctrl-C (SIGINT) and SIGTERM stop the node cleanly
+    wherever it is (rclpy's own signal handlers are off, so a callback that is running
+    finishes with its context still valid).
+
+    Returns:
+        The process exit code: 0 on a normal end, 2 on bad arguments or parameters or a
+        NodeError, 130 after Ctrl-C, 143 after SIGTERM.
+    """
+    argv = list(sys.argv if args is None else args)
+    prog = Path(argv[0]).name if argv else "node"
+    code = command_line(argv, usage)
+    if code is not None:
+        return code
+    previous = signal.signal(signal.SIGTERM, _terminate)
+    # also when started with SIGINT ignored (a background job of a shell script)
+    signal.signal(signal.SIGINT, signal.default_int_handler)
     node = None
     try:
+        rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
         try:
             node = make_node()
-        except (ValueError, TypeError, rclpy.exceptions.ParameterException) as exc:
-            print(f"error: {exc}", file=sys.stderr)
-            return 2
+        except (ValueError, TypeError, OSError, rclpy.exceptions.ParameterException) as exc:
+            print(f"{prog}: error: {exc}", file=sys.stderr)
+            return EXIT_USAGE
         executor = EventsExecutor()
         executor.add_node(node)
         # EventsExecutor.spin() of rclpy 7.1 busy-waits and misses shutdown; spin_once
         # with a timeout sleeps in C++ until an event comes and returns on shutdown.
         while rclpy.ok(context=node.context):
             executor.spin_once(timeout_sec=0.5)
-    except (KeyboardInterrupt, ExternalShutdownException):
+    except NodeError as exc:
+        print(f"{prog}: error: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    except _Terminated:
+        return EXIT_TERMINATED
+    except KeyboardInterrupt:
+        return EXIT_INTERRUPTED
+    except ExternalShutdownException:
         pass
     finally:
+        # a second Ctrl-C or SIGTERM must not cut the clean-up short
+        interrupt = signal.signal(signal.SIGINT, signal.SIG_IGN)
+        signal.signal(signal.SIGTERM, signal.SIG_IGN)
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()
-    return 0
+        signal.signal(signal.SIGINT, interrupt)
+        signal.signal(signal.SIGTERM, previous)
+    return EXIT_DONE

@@ -1,15 +1,14 @@
 """Every agent and environment option, gathered from the registries' typed option specs.
 
 The runner's flags are this table: a name's type comes from the constructors' type hints,
-its help from their ``Args:`` docstrings, and which agents or domains take it (with what
-default) from ``agent_options`` and ``rl_env.registry.option_specs``. ``seed`` is left out:
-the runner seeds both components itself (see :mod:`rl_experiment.config`).
+its help from their ``Args:`` docstrings (``OptionSpec.help``), and which agents or domains
+take it (with what default) from ``agent_options`` and ``rl_env.registry.option_specs``.
+``seed`` is left out: the runner seeds both components itself (see
+:mod:`rl_experiment.config`).
 """
 
 from __future__ import annotations
 
-import inspect
-import re
 from dataclasses import dataclass
 from functools import cache
 from typing import Any
@@ -57,29 +56,15 @@ class Option:
         return NEGATIONS.get(self.name, "no" + self.name)
 
 
-def _arg_docs(cls: type) -> dict[str, str]:
-    """Return argument name -> description from the ``Args:`` section of ``cls``'s docstring."""
-    doc = inspect.getdoc(cls) or ""
-    section = re.search(r"^Args:\n((?:[ ]+.*\n?|\n)+)", doc, re.M)
-    if not section:
-        return {}
-    docs: dict[str, str] = {}
-    for entry in re.finditer(r"^    (\w+): (.*(?:\n {8}.*)*)", section.group(1), re.M):
-        text = re.sub(r":\w+:`([^`]+)`", r"\1", " ".join(entry.group(2).split()))
-        docs[entry.group(1)] = text.replace("``", "")
-    return docs
-
-
 @cache
 def options() -> dict[str, Option]:
     """Return every option that some agent or environment takes, by name (``seed`` left out)."""
     types: dict[str, type] = {}
     helps: dict[str, str] = {}
     takers: dict[str, dict[str, dict[str, Any]]] = {}
-    owners = [(name, spec.cls, agent_options(name), "agents") for name, spec in AGENTS.items()]
-    owners += [(name, spec.cls, env_options(name), "envs") for name, spec in ENVIRONMENTS.items()]
-    for owner, cls, specs, kind in owners:
-        docs = _arg_docs(cls)
+    owners = [(name, agent_options(name), "agents") for name in AGENTS]
+    owners += [(name, env_options(name), "envs") for name in ENVIRONMENTS]
+    for owner, specs, kind in owners:
         for name, spec in specs.items():
             if name == "seed":
                 continue
@@ -89,6 +74,6 @@ def options() -> dict[str, Option]:
                     f"{spec.type.__name__} in {owner!r}"
                 )
             if not helps.get(name):
-                helps[name] = HELP.get(name) or docs.get(spec.arg, "")
+                helps[name] = HELP.get(name) or spec.help
             takers.setdefault(name, {"agents": {}, "envs": {}})[kind][owner] = spec.default
     return {name: Option(name, types[name], helps[name], **takers[name]) for name in sorted(types)}

@@ -28,4 +28,6 @@ class Replier(rclpy.node.Node):
 
 
 if __name__ == "__main__":
-    sys.exit(run_node(lambda: Replier(int(sys.argv[1]))))
+    # the count is this script's own argument, not one for run_node's command line
+    count = int(sys.argv[1])
+    sys.exit(run_node(lambda: Replier(count), lambda prog: f"usage: {prog} COUNT", sys.argv[:1]))

@@ -3,24 +3,31 @@
 Run ``ros2 run rl_agent agent --ros-args -p agent:=random -p seed:=1 -p episodes:=10``.
 Parameters: ``agent`` (a registry name), ``seed`` (the agent's stream is seeded with
 seed + 1, as in the release), ``episodes`` (stop after this many episodes; 0 runs forever),
-plus every option of the chosen agent.
+``steps`` (stop after this many actions in all, which also ends a domain that never
+ends; 0: no limit), plus every option of the chosen agent. ``agent --help`` lists them all.
 
-The agent is built when the environment's description arrives. Seeds and a state that arrive
-before the description are kept and used once the agent exists (ROS 2 does not order
-messages across topics). Each state message is answered with an action on
-``rl_agent/rl_action``; a terminal one with an RLExperimentInfo instead, after which the env
-resets and sends the next episode's start state.
+The options are checked when the node starts (:func:`rl_agent.registry.check_agent`), so
+a bad one stops it at once with one line and exit code 2. The agent is built when the
+environment's description arrives. Seeds and a state that arrive before the description
+are kept and used once the agent exists (ROS 2 does not order messages across topics).
+Each state message is answered with an action on ``rl_agent/rl_action``; a terminal one
+with an RLExperimentInfo instead, after which the env resets and sends the next episode's
+start state. Episodes are numbered from 1, as in the experiment runner's files; a line
+reports each episode, and one every ``PROGRESS_SECONDS`` within a long one.
 """
 
 from __future__ import annotations
 
 import sys
+import textwrap
+import time
 
 import rclpy
 from rclpy.node import Node
 
-from rl_agent.registry import agent_options, make_agent
+from rl_agent.registry import AGENTS, agent_options, check_agent, make_agent
 from rl_common import Agent, EnvDescription, Experience
+from rl_common.options import OptionSpec, describe, describe_shared
 from rl_common.ros import (
     ACTION_TOPIC,
     DESCRIPTION_TOPIC,
@@ -28,7 +35,9 @@ from rl_common.ros import (
     SEED_QUEUE_DEPTH,
     SEED_TOPIC,
     STATE_REWARD_TOPIC,
+    NodeError,
     action_to_msg,
+    declare_options,
     experiment_info_to_msg,
     latched_qos,
     msg_to_description,
@@ -46,30 +55,92 @@ from rl_msgs.msg import (
     RLStateReward,
 )
 
+#: Seconds between progress lines within one episode.
+PROGRESS_SECONDS = 5.0
+#: The node's own parameters; the agent's options follow from the chosen agent.
+PARAMETERS = {
+    "agent": OptionSpec("agent", str, "random", help="the agent, by name (see below)."),
+    "seed": OptionSpec(
+        "seed", int, 1, help="the run's seed; the agent's random stream gets seed + 1."
+    ),
+    "episodes": OptionSpec(
+        "episodes", int, 0, help="stop after this many episodes (0: no limit)."
+    ),
+    "steps": OptionSpec(
+        "steps", int, 0,
+        help="stop after this many actions in all (0: no limit); ends a domain that never "
+        "ends.",
+    ),
+}
+
+
+def options_of(name: str) -> dict[str, OptionSpec]:
+    """Return the options of agent ``name`` that are node parameters (``seed`` is the node's).
+
+    Raises:
+        ValueError: if ``name`` is not registered.
+    """
+    return {k: v for k, v in agent_options(name).items() if k != "seed"}
+
+
+def usage(prog: str = "agent") -> str:
+    """Return the ``--help`` text: every parameter, its type, default and meaning."""
+
+    def block(entries: list[str]) -> str:
+        return "\n".join(
+            textwrap.fill(e, 88, initial_indent="  ", subsequent_indent="      ")
+            for e in entries
+        )
+
+    shared = {name: options_of(name) for name in AGENTS}
+    names = [f"{name:12} {spec.summary}" for name, spec in AGENTS.items()]
+    return "\n".join([
+        f"usage: {prog} [-h] [--ros-args (-p NAME:=VALUE | --params-file FILE) ...]",
+        "",
+        "The agent node: runs one agent against the env node (or a robot) over the rl_msgs",
+        "topics (docs/protocol.md). It is set by ROS parameters after --ros-args; any other",
+        "argument is an error. Bad options stop it at start: one line, exit code 2. Exit",
+        "codes: 0 done (episodes or steps reached), 2 bad options, 130 Ctrl-C, 143 SIGTERM.",
+        "",
+        "parameters:",
+        block([describe(spec) for spec in PARAMETERS.values()]),
+        "",
+        "options of the agents (parameters too):",
+        block(describe_shared(shared, "agent")),
+        "",
+        "agents (agent):",
+        block(names),
+    ])
+
 
 class AgentNode(Node):
     """Feeds states and rewards to an agent and publishes its actions."""
 
     def __init__(self) -> None:
         super().__init__("rl_agent")
-        self.agent_name = self.declare_parameter("agent", "random").value
-        self.seed = self.declare_parameter("seed", 1).value
-        self.max_episodes = self.declare_parameter("episodes", 0).value
-        if self.max_episodes < 0:
-            raise ValueError(f"episodes must be >= 0, got {self.max_episodes}")
-        self.options = {
-            name: self.declare_parameter(name, spec.default).value
-            for name, spec in agent_options(self.agent_name).items()
-            if name != "seed"
-        }
+        own = declare_options(self, {"agent": PARAMETERS["agent"]}, "the agent node")
+        self.agent_name = own["agent"]
+        specs = options_of(self.agent_name)
+        own.update(
+            declare_options(self, {k: PARAMETERS[k] for k in ("seed", "episodes", "steps")},
+                            "the agent node")
+        )
+        self.seed, self.max_episodes, self.max_steps = own["seed"], own["episodes"], own["steps"]
+        for name in ("episodes", "steps"):
+            if own[name] < 0:
+                raise ValueError(f"{name} must be >= 0, got {own[name]}")
+        self.options = declare_options(self, specs, f"agent {self.agent_name!r}")
         reject_unknown_parameters(self)
+        check_agent(self.agent_name, **self.options)
         self.agent: Agent | None = None
         self.description: EnvDescription | None = None
         self._pending_seeds: list[Experience] = []
         self._pending_state: RLStateReward | None = None
-        self.episode = 0
+        self.episode = 1
         self.episode_reward = 0.0
         self.actions = 0
+        self.total_actions = 0
+        self._reported_at = time.monotonic()
 
         self._action_pub = self.create_publisher(RLAction, ACTION_TOPIC, stream_qos())
         self._info_pub = self.create_publisher(
@@ -94,11 +165,17 @@ class AgentNode(Node):
             return
         if self.agent is not None:
             self.agent.close()
+            self.agent = None
         self.description = description
-        self.agent = make_agent(
-            self.agent_name, description, seed=self.seed + 1, **self.options
-        )
-        self.episode, self.episode_reward, self.actions = 0, 0.0, 0
+        try:
+            self.agent = make_agent(
+                self.agent_name, description, seed=self.seed + 1, **self.options
+            )
+        except (ValueError, TypeError, OSError) as exc:
+            raise NodeError(
+                f"agent {self.agent_name!r} cannot act in {description.title!r}: {exc}"
+            ) from None
+        self.episode, self.episode_reward, self.actions = 1, 0.0, 0
         self.get_logger().info(
             f"environment {description.title!r}: {description.num_actions} actions, "
             f"{description.num_states} features; agent {self.agent_name!r} ready"
@@ -148,8 +225,23 @@ class AgentNode(Node):
                 self._end_episode(reward)
                 return
             action = self.agent.next_action(reward, state)
+        if self.max_steps and self.total_actions >= self.max_steps:
+            self.get_logger().info(
+                f"stopped after {self.total_actions} actions (steps); episode {self.episode} "
+                f"unfinished: reward {self.episode_reward:g} in {self.actions} actions"
+            )
+            rclpy.try_shutdown(context=self.context)
+            return
         self.actions += 1
+        self.total_actions += 1
         self._action_pub.publish(action_to_msg(action))
+        now = time.monotonic()
+        if now - self._reported_at >= PROGRESS_SECONDS:
+            self._reported_at = now
+            self.get_logger().info(
+                f"episode {self.episode}: {self.actions} actions so far, reward "
+                f"{self.episode_reward:g}"
+            )
 
     def _end_episode(self, reward: float) -> None:
         self.agent.last_action(reward)
@@ -159,11 +251,12 @@ class AgentNode(Node):
         self._info_pub.publish(
             experiment_info_to_msg(self.episode, self.episode_reward, self.actions)
         )
-        self.episode += 1
-        self.episode_reward, self.actions = 0.0, 0
+        self._reported_at = time.monotonic()
         if self.max_episodes and self.episode >= self.max_episodes:
             self.get_logger().info(f"finished {self.episode} episodes")
             rclpy.try_shutdown(context=self.context)
+        self.episode += 1
+        self.episode_reward, self.actions = 0.0, 0
 
     def destroy_node(self) -> None:
         """Close the agent (its threads and files), then the node."""
@@ -174,8 +267,8 @@ class AgentNode(Node):
 
 
 def main(args: list[str] | None = None) -> None:
-    """Run the agent node until Ctrl-C or the last episode."""
-    sys.exit(run_node(AgentNode, args))
+    """Run the agent node until Ctrl-C or the last episode (``args``: the command line)."""
+    sys.exit(run_node(AgentNode, usage, args))
 
 
 if __name__ == "__main__":
