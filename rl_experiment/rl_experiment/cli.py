@@ -212,8 +212,13 @@ def parse(argv: Sequence[str]) -> Launch:
     pre = argparse.ArgumentParser(add_help=False, allow_abbrev=False)
     pre.add_argument("--config")
     known, _ = pre.parse_known_args(argv)
-    tokens = [*(config_tokens(known.config) if known.config else []), *argv]
-    args = vars(parser.parse_args(tokens))
+    from_file = config_tokens(known.config) if known.config else []
+    if from_file:
+        try:
+            parser.parse_args(from_file)
+        except UsageError as exc:
+            raise UsageError(f"in --config {known.config}: {exc}") from None
+    args = vars(parser.parse_args([*from_file, *argv]))
     for key in ("agent", "env"):
         if not args[key]:
             names = AGENTS if key == "agent" else ENVIRONMENTS
@@ -237,9 +242,16 @@ def parse(argv: Sequence[str]) -> Launch:
 
 
 def execute(launch: Launch, argv: Sequence[str]) -> None:
-    """Run every trial of ``launch``, writing its files; print rewards or the summary table."""
+    """Run every trial of ``launch``, writing its files; print rewards or the summary table.
+
+    Raises:
+        UsageError: if the ``--out`` directory cannot be created.
+    """
     config, out = launch.config, launch.out
-    out.mkdir(parents=True, exist_ok=True)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise UsageError(f"cannot create --out {out}: {exc.strerror or exc}") from None
     episodic = in_episodes(config.env)
     write_config(out, config, {
         "seeding": SEEDING,

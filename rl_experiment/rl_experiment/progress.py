@@ -44,10 +44,10 @@ class Progress:
         elapsed = now - self.start
         filled = WIDTH * self.done // max(self.total, 1)
         rate = self.done / elapsed if elapsed > 0 else 0.0
-        eta = f"{(self.total - self.done) / rate:.0f} s left" if rate else ""
+        eta = f", {(self.total - self.done) / rate:.0f} s left" if rate else ""
         self.stream.write(
             f"\r[{'#' * filled}{'.' * (WIDTH - filled)}] {self.done}/{self.total} episodes, "
-            f"{elapsed:.0f} s {eta}\033[K"
+            f"{elapsed:.0f} s elapsed{eta}\033[K"
         )
         self.stream.flush()
         self.drawn_at, self.visible = now, True

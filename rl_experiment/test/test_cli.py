@@ -128,6 +128,8 @@ def test_yaml_config_and_flags_override_it(capsys, tmp_path):
         ("agent: qlearner\nenv: taxi\ncolour: red\n", "unknown key 'colour'"),
         ("agent: qlearner\nenv: taxi\nstochastic: maybe\n", "must be true or false"),
         ("agent: qlearner\nenv: taxi\nalpha: [1, 2]\n", "invalid float value"),
+        ("agent: qlearner\nenv: taxi\nnepisodes: many\n",
+         "in --config {path}: argument --nepisodes: invalid int value: 'many'"),
         ("- qlearner\n", "must be a mapping"),
         ("agent: qlearner\nenv: taxi\nagent_options: [1]\n", "must be mappings"),
     ],
@@ -136,7 +138,15 @@ def test_bad_yaml_config_exits_2(capsys, tmp_path, text, message):
     config = tmp_path / "c.yaml"
     config.write_text(text)
     code, _, err = run(capsys, "--config", str(config), "--out", str(tmp_path / "r"))
-    assert code == 2 and message in err and err.count("\n") == 1, err
+    assert code == 2 and message.format(path=config) in err and err.count("\n") == 1, err
+
+
+def test_an_out_directory_that_cannot_be_made_exits_2(capsys, tmp_path):
+    blocker = tmp_path / "file"
+    blocker.write_text("")
+    code, out, err = run(capsys, *QUICK, "--out", str(blocker / "r"))
+    assert code == 2 and out == ""
+    assert err == f"experiment: error: cannot create --out {blocker / 'r'}: Not a directory\n"
 
 
 def test_help_explains_every_flag(capsys):

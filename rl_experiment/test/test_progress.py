@@ -1,4 +1,5 @@
 import io
+import re
 
 from rl_experiment.progress import Progress
 
@@ -13,6 +14,7 @@ def test_bar_is_drawn_on_a_terminal_and_cleared_for_output_lines(capsys):
     with Progress(4, screen) as progress:
         progress.advance()
         assert screen.getvalue().startswith("\r[#######") and "1/4 episodes" in screen.getvalue()
+        assert re.search(r"1/4 episodes, \d+ s elapsed(, \d+ s left)?\x1b\[K$", screen.getvalue())
         progress.echo("-12")
         assert screen.getvalue().endswith("\r\x1b[K")
         progress.advance(3)

@@ -1,6 +1,6 @@
 """Benchmark: how fast an agent learns a domain, over several seeds (sequential agent).
 
-Runs ``--agent`` on ``--env`` for ``--seeds`` seeds and ``--episodes`` episodes each, in
+Runs ``--agent`` on ``--env`` for each of ``--seeds`` and ``--episodes`` episodes each, in
 the loop of ``rl_experiment`` (an episode ends at a terminal state or at the domain's step
 cap: 1000 steps, 100 for the car tasks), with the environment's seed experiences first.
 Prints, per episode, the mean reward over seeds and its 95% interval (Student t), then per
@@ -11,7 +11,7 @@ controller (exhaustive 3-step lookahead on the true simulator). ``--csv FILE`` w
 row per (seed, episode). Progress goes to stderr. Prints figures only; asserts nothing.
 
     python tests/bench/sample_efficiency.py --agent texplore --env car2to5 --model m5tree \\
-        --history 2 --planner-bins --rollouts 100 --seeds 5 --episodes 20
+        --history 2 --planner-bins --rollouts 100 --seeds 0-4 --episodes 20
 """
 
 from __future__ import annotations
@@ -29,6 +29,7 @@ from scipy import stats
 from rl_agent import agent_options, make_agent
 from rl_env import make
 from rl_env.registry import spec
+from rl_experiment.config import parse_seeds
 from rl_experiment.runner import episodes
 
 
@@ -88,30 +89,48 @@ def learned_by(rewards: np.ndarray) -> int:
     return int(hits[0]) + 5 if hits.size else len(rewards)
 
 
-def main() -> None:
-    """Parse the command line, run every seed, print the tables."""
+def _seed_list(text: str) -> tuple[int, ...]:
+    try:
+        return parse_seeds(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """Return the benchmark's command-line parser."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--agent", default="texplore")
-    parser.add_argument("--env", default="car2to5")
+    parser.add_argument("--agent", default="texplore", help="the agent (default texplore)")
+    parser.add_argument("--env", default="car2to5", help="the domain (default car2to5)")
     parser.add_argument("--model", default="", help="override the agent's model")
     parser.add_argument("--planner", default="", help="override the agent's planner")
     parser.add_argument("--gamma", type=float, default=None, help="override the discount")
-    parser.add_argument("--history", type=int, default=0)
-    parser.add_argument("--nstates", type=int, default=0)
+    parser.add_argument("--history", type=int, default=0,
+                        help="past actions in the model's inputs (default 0)")
+    parser.add_argument("--nstates", type=int, default=0,
+                        help="bins per feature for planning (default 0: exact states)")
     parser.add_argument("--planner-bins", action="store_true",
                         help="use the domain's per-feature planner bins (car tasks)")
     parser.add_argument("--rollouts", type=int, default=200,
                         help="UCT rollouts per action (0: 1/actrate seconds of wall clock)")
-    parser.add_argument("--seeds", type=int, default=5)
-    parser.add_argument("--episodes", type=int, default=20)
-    parser.add_argument("--csv", default="")
-    args = parser.parse_args()
+    parser.add_argument("--seeds", type=_seed_list, default=parse_seeds("0-4"),
+                        metavar="LIST",
+                        help="the seeds, as for experiment --seeds: 0-4 or 1,3,5-7 (default 0-4)")
+    parser.add_argument("--episodes", type=int, default=20,
+                        help="episodes per seed (default 20)")
+    parser.add_argument("--csv", default="", metavar="FILE",
+                        help="also write one row per (seed, episode) to FILE")
+    return parser
+
+
+def main() -> None:
+    """Parse the command line, run every seed, print the tables."""
+    args = build_parser().parse_args()
     start = time.perf_counter()
-    results = {seed: run_seed(args, seed) for seed in range(args.seeds)}
-    rewards = np.array([[r for r, _ in results[s]] for s in range(args.seeds)])
-    print(f"{args.agent} on {args.env}: {args.seeds} seeds x {args.episodes} episodes "
+    results = {seed: run_seed(args, seed) for seed in args.seeds}
+    rewards = np.array([[r for r, _ in results[s]] for s in args.seeds])
+    print(f"{args.agent} on {args.env}: {len(args.seeds)} seeds x {args.episodes} episodes "
           f"in {time.perf_counter() - start:.0f} s")
-    t = stats.t.ppf(0.975, max(1, args.seeds - 1))
+    t = stats.t.ppf(0.975, max(1, len(args.seeds) - 1))
     print(f"{'episode':>7} {'mean':>9} {'95% +-':>8}")
     for e in range(args.episodes):
         col = rewards[:, e]
@@ -122,7 +141,7 @@ def main() -> None:
     print("final level (mean of last 5 episodes), per seed:",
           [round(float(r[-5:].mean()), 1) for r in rewards])
     if args.env.startswith("car"):
-        ref = [lookahead_reward(args.env, seed) for seed in range(args.seeds)]
+        ref = [lookahead_reward(args.env, seed) for seed in args.seeds]
         print("near-optimal 3-step lookahead reward, per seed:", [round(r, 1) for r in ref])
     if args.csv:
         with open(args.csv, "w", newline="") as f:
