@@ -1,35 +1,44 @@
 # shellcheck shell=bash
-# Shared set-up, sourced by scripts/demo.sh and scripts/test.sh (not run on its own).
+# Shared set-up, sourced by the scripts in scripts/ (not run on its own).
 #
-# ws_setup: makes sure that
-#   1. Python 3.11, cmake and a C++ compiler exist (clear message if not);
-#   2. .venv exists and holds exactly requirements/lock.txt (skipped when the lock is unchanged);
+# ws_setup [--ray]: makes sure that
+#   1. Python 3.11 or 3.12, cmake and a C++ compiler exist (clear message if not);
+#   2. .venv exists and holds requirements/lock.txt, plus requirements/lock-ray.txt with
+#      --ray (each skipped when unchanged), installed by uv (requirements/installer.txt;
+#      WS_INSTALLER=pip: by pip, slower);
 #   3. the colcon workspace is built into install/ (skipped when no package source changed);
 # and exports the environment the ROS 2 wheels, colcon and the installed packages need.
+# Long steps print a status line every WS_PROGRESS_SECONDS (default 15) seconds.
 
 WS_ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 VENV="${WS_ROOT}/.venv"
 STAMPS="${VENV}/.texplore-stamps"
+#: Python versions the pinned wheels exist for (every ros-* wheel of the lock has both).
+WS_PYTHONS="3.11 3.12"
 
 say() { printf '[%s] %s\n' "${WS_TAG:-setup}" "$*"; }
-die() { printf '[%s] error: %s\n' "${WS_TAG:-setup}" "$*" >&2; exit 1; }
+die() { printf '[%s] error: %s\n' "${WS_TAG:-setup}" "$1" >&2; exit "${2:-1}"; }
+
+# usage_from_header FILE: print the script's leading comment block (its --help text).
+usage_from_header() {
+  sed -n '2,/^[^#]/{/^#/!q;s/^# \{0,1\}//p}' "$1"
+}
 
 _find_python() {
-  local cand
-  for cand in "${PYTHON:-}" python3.11 python3; do
+  local cand version
+  for cand in "${PYTHON:-}" python3.11 python3.12 python3; do
     [ -n "${cand}" ] || continue
     command -v "${cand}" >/dev/null 2>&1 || continue
-    if "${cand}" -c 'import sys; sys.exit(sys.version_info[:2] != (3, 11))' 2>/dev/null; then
-      command -v "${cand}"
-      return 0
-    fi
+    version="$("${cand}" -c 'import sys; print("%d.%d" % sys.version_info[:2])' 2>/dev/null)" \
+      || continue
+    case " ${WS_PYTHONS} " in *" ${version} "*) command -v "${cand}"; return 0 ;; esac
   done
   return 1
 }
 
 _check_tools() {
   local py
-  py="$(_find_python)" || die "Python 3.11 is required (the ROS 2 Jazzy wheels are built for CPython 3.11); found: $(python3 --version 2>&1 || echo 'no python3'). Install Python 3.11 or point PYTHON=/path/to/python3.11."
+  py="$(_find_python)" || die "Python 3.11 or 3.12 is required (the ROS 2 Jazzy wheels are built for CPython 3.11 and 3.12); found: $(python3 --version 2>&1 || echo 'no python3'). Install one or point PYTHON=/path/to/python3.12."
   command -v cmake >/dev/null 2>&1 || die "cmake is required to build rl_msgs (apt-get install cmake)."
   command -v c++ >/dev/null 2>&1 || command -v g++ >/dev/null 2>&1 \
     || die "a C++ compiler is required to build rl_msgs (apt-get install g++)."
@@ -40,31 +49,123 @@ _hash_files() {  # prints one hash over the contents and names of the given file
   sha256sum "$@" 2>/dev/null | sha256sum | cut -d' ' -f1
 }
 
-_setup_venv() {
-  local want have log
-  mkdir -p "${STAMPS}" 2>/dev/null || true
+# _with_progress LABEL LOG SUMMARY CMD...: run CMD with its output in LOG; every
+# WS_PROGRESS_SECONDS print "LABEL: N s; <SUMMARY LOG>". Returns CMD's exit code.
+_with_progress() {
+  local label=$1 log=$2 summary=$3 start=${SECONDS} beat rc=0
+  shift 3
+  (
+    parent=$$
+    while sleep "${WS_PROGRESS_SECONDS:-15}" && kill -0 "${parent}" 2>/dev/null; do
+      say "${label}: $((SECONDS - start)) s; $("${summary}" "${log}")"
+    done
+  ) &
+  beat=$!
+  "$@" >"${log}" 2>&1 || rc=$?
+  kill "${beat}" 2>/dev/null || true
+  wait "${beat}" 2>/dev/null || true
+  [ "${rc}" -ne 0 ] || say "${label}: done in $((SECONDS - start)) s"
+  return "${rc}"
+}
+
+_install_summary() {  # what the installer is doing, from its log
+  local fetched
+  if [ "${WS_INSTALLER:-uv}" = uv ]; then
+    tail -n 1 "$1" 2>/dev/null | cut -c1-100
+    return
+  fi
+  fetched="$(grep -cE '^(Collecting|Processing|Requirement already satisfied)' "$1" 2>/dev/null || true)"
+  if grep -q '^Installing collected packages' "$1" 2>/dev/null; then
+    echo "unpacking ${fetched} packages into .venv (pip is silent until it has finished)"
+  else
+    echo "fetched ${fetched} of ${_LOCK_SIZE:-?} packages"
+  fi
+}
+
+# _uv_index_args: uv's flags for the package index that pip is configured with (pip.conf,
+# PIP_* variables, which win), so that both installers use the same one.
+_uv_index_args() {
+  local config key value item name
+  local -A found=()
+  UV_ARGS=()
+  config="$("${VENV}/bin/python" -m pip config list 2>/dev/null || true)"
+  for name in index-url extra-index-url find-links cert; do
+    value="$(printf '%s\n' "${config}" | grep -E "^:env:\.${name}=" | tail -n 1 || true)"
+    [ -n "${value}" ] \
+      || value="$(printf '%s\n' "${config}" | grep -E "^[a-z]+\.${name}=" | tail -n 1 || true)"
+    [ -n "${value}" ] || continue
+    value="${value#*=}" value="${value#\'}" value="${value%\'}"
+    found[${name}]="${value}"
+  done
+  for key in "${!found[@]}"; do
+    for item in ${found[${key}]}; do
+      case "${key}" in
+        cert) export SSL_CERT_FILE="${SSL_CERT_FILE:-${item}}" ;;
+        *) UV_ARGS+=("--${key}" "${item}") ;;
+      esac
+    done
+  done
+}
+
+_install_lock() {  # LABEL REQUIREMENTS_FILE STAMP_NAME: install a lock file into .venv
+  local label=$1 lock=$2 stamp=$3 want have log cmd
+  want="$(_hash_files "${lock}" "${VENV}/pyvenv.cfg")"
+  have="$(cat "${STAMPS}/${stamp}" 2>/dev/null || true)"
+  if [ "${want}" = "${have}" ]; then
+    say "${label} up to date (${lock#"${WS_ROOT}"/} unchanged)"
+    return 0
+  fi
+  log="${STAMPS}/${stamp}-install.log"
+  _LOCK_SIZE="$(grep -cvE '^\s*(#|$)' "${lock}")"
+  if [ "${WS_INSTALLER:-uv}" = uv ]; then
+    _uv_index_args
+    # --no-deps: the lock is complete; uv writes no bytecode (modules compile when imported);
+    # unsafe-best-match: every index is searched for the pinned version, as pip does
+    cmd=("${VENV}/bin/uv" pip install --python "${VENV}/bin/python" --no-deps
+         --index-strategy unsafe-best-match "${UV_ARGS[@]}" -r "${lock}")
+  else
+    cmd=("${VENV}/bin/python" -m pip install --disable-pip-version-check --retries 2
+         --timeout 60 --no-compile --no-deps -r "${lock}")
+  fi
+  say "${label}: installing ${_LOCK_SIZE} pinned packages from ${lock#"${WS_ROOT}"/} with ${WS_INSTALLER:-uv} (log: ${log#"${WS_ROOT}"/})"
+  if ! _with_progress "${label}" "${log}" _install_summary "${cmd[@]}"; then
+    tail -n 15 "${log}" >&2
+    if grep -qiE 'connection|network|resolve|timed out|unreachable|dns' "${log}"; then
+      die "could not reach the package index; check the network or proxy and run again."
+    fi
+    die "could not install ${lock#"${WS_ROOT}"/} (see ${log#"${WS_ROOT}"/})."
+  fi
+  echo "${want}" >"${STAMPS}/${stamp}"
+}
+
+_setup_venv() {  # [--ray]
+  local log="${STAMPS}/installer.log"
   if [ ! -x "${VENV}/bin/python" ]; then
     say "creating virtual environment .venv with ${PYTHON_BIN} ($("${PYTHON_BIN}" --version 2>&1))"
     "${PYTHON_BIN}" -m venv "${VENV}" || die "could not create .venv (is the venv module installed? apt-get install python3-venv)"
-    mkdir -p "${STAMPS}"
   fi
-  want="$(_hash_files "${WS_ROOT}/requirements/lock.txt")"
-  have="$(cat "${STAMPS}/lock" 2>/dev/null || true)"
-  if [ "${want}" = "${have}" ]; then
-    say "virtual environment up to date (requirements/lock.txt unchanged)"
-    return 0
-  fi
-  log="${STAMPS}/pip.log"
-  say "installing pinned packages from requirements/lock.txt into .venv (log: ${log#"${WS_ROOT}"/})"
-  if ! "${VENV}/bin/python" -m pip install --disable-pip-version-check --retries 2 --timeout 60 \
-      -r "${WS_ROOT}/requirements/lock.txt" >"${log}" 2>&1; then
-    tail -n 15 "${log}" >&2
-    if grep -qiE 'connection|network|resolve|timed out|unreachable' "${log}"; then
-      die "pip could not reach the package index; check the network or proxy and run again."
+  mkdir -p "${STAMPS}"
+  case "${WS_INSTALLER:=uv}" in
+    uv|pip) ;;
+    *) die "WS_INSTALLER must be uv or pip, got '${WS_INSTALLER}'" 2 ;;
+  esac
+  if [ "${WS_INSTALLER}" = uv ] && ! grep -qxF "$(grep -v '^#' "${WS_ROOT}/requirements/installer.txt")" \
+      "${STAMPS}/installer" 2>/dev/null; then
+    say "installing the installer ($(grep -v '^#' "${WS_ROOT}/requirements/installer.txt")) with pip"
+    if ! "${VENV}/bin/python" -m pip install --disable-pip-version-check --retries 2 \
+        --timeout 60 -r "${WS_ROOT}/requirements/installer.txt" >"${log}" 2>&1; then
+      tail -n 15 "${log}" >&2
+      if grep -qiE 'connection|network|resolve|timed out|unreachable' "${log}"; then
+        die "pip could not reach the package index; check the network or proxy and run again."
+      fi
+      die "pip could not install requirements/installer.txt (see ${log#"${WS_ROOT}"/}); WS_INSTALLER=pip uses pip alone."
     fi
-    die "pip could not install requirements/lock.txt (see ${log})."
+    grep -v '^#' "${WS_ROOT}/requirements/installer.txt" >"${STAMPS}/installer"
   fi
-  echo "${want}" >"${STAMPS}/lock"
+  _install_lock "virtual environment" "${WS_ROOT}/requirements/lock.txt" lock
+  if [ "${1:-}" = --ray ]; then
+    _install_lock "Ray (experiment --backend ray)" "${WS_ROOT}/requirements/lock-ray.txt" ray
+  fi
 }
 
 _export_env() {
@@ -75,6 +176,9 @@ _export_env() {
   export PATH="${VENV}/bin:${PATH}"
   export AMENT_PREFIX_PATH="${VENV}${AMENT_PREFIX_PATH:+:${AMENT_PREFIX_PATH}}"
   export CMAKE_PREFIX_PATH="${VENV}${CMAKE_PREFIX_PATH:+:${CMAKE_PREFIX_PATH}}"
+  # The venv is an ament prefix without colcon's setup files: colcon's ament prefix-path
+  # extension would warn about it on every run ("doesn't contain any 'local_setup.*'").
+  export COLCON_EXTENSION_BLOCKLIST="colcon_core.prefix_path.ament"
   # What ros_wheels_bootstrapper would otherwise do by re-executing every Python process.
   libs="${VENV}/lib"
   for d in "${site}"/ros_*.libs; do [ -d "${d}" ] && libs="${libs}:${d}"; done
@@ -97,37 +201,70 @@ _package_sources() {  # every file colcon builds from, tracked or not (git ignor
   fi
 }
 
+_build_summary() {  # how many packages are built, which are building, rl_msgs' make step
+  local finished busy step
+  finished="$(grep -c '^Finished <<<' "$1" 2>/dev/null || true)"
+  busy="$(grep -oE '^(Starting >>>|Finished <<<) [a-z_]+' "$1" 2>/dev/null \
+    | awk '{ if ($1 == "Starting") s[$3] = 1; else delete s[$3] } END { for (p in s) printf "%s ", p }')"
+  case " ${busy} " in
+    *" rl_msgs "*) step="$(grep -oE '^\[ *[0-9]+%\] [A-Za-z]+ [^/]{0,50}' "$1" | tail -n 1 || true)" ;;
+    *) step="" ;;
+  esac
+  echo "${finished} of 6 packages built${busy:+; building ${busy% }}${step:+: ${step}}"
+}
+
+# Names on PATH for the workspace's commands after activation (`env` and `agent` would
+# shadow coreutils' env; `ros2 run rl_env env` keeps the package's own names).
+WS_COMMANDS="rl-env:rl_env/lib/rl_env/env rl-agent:rl_agent/lib/rl_agent/agent experiment:rl_experiment/lib/rl_experiment/experiment"
+
+_link_commands() {
+  local entry
+  for entry in ${WS_COMMANDS}; do
+    ln -sfn "${WS_ROOT}/install/${entry#*:}" "${VENV}/bin/${entry%%:*}"
+  done
+}
+
 _build() {
   local want have log files
   mapfile -t files < <(_package_sources)
-  want="$(_hash_files "${files[@]}")"
+  want="$(_hash_files "${files[@]}" "${VENV}/pyvenv.cfg")"
   have="$(cat "${STAMPS}/build" 2>/dev/null || true)"
   if [ "${want}" = "${have}" ] && [ -f "${WS_ROOT}/install/setup.bash" ]; then
     say "workspace build up to date (no package source changed)"
+    _link_commands
     return 0
   fi
   log="${WS_ROOT}/log/build.log"
   mkdir -p "${WS_ROOT}/log"
-  say "building the workspace with colcon (log: log/build.log)"
-  if ! (cd "${WS_ROOT}" && colcon build --event-handlers console_cohesion- status- \
-        --cmake-args -DPython3_EXECUTABLE="${VENV}/bin/python" >"${log}" 2>&1); then
+  say "building the workspace with colcon: rl_msgs (C and Python message code) first, then the five Python packages (log: log/build.log)"
+  if ! (cd "${WS_ROOT}" && _with_progress "colcon build" "${log}" _build_summary \
+        colcon build --event-handlers console_direct+ console_start_end+ status- \
+        --cmake-args -DPython3_EXECUTABLE="${VENV}/bin/python"); then
     tail -n 40 "${log}" >&2
     die "colcon build failed (see log/build.log)."
   fi
+  grep -E '^Finished <<<' "${log}" | sed 's/^Finished <<< /  built /' || true
   # numba's cache checks only a function's own file: a compiled function that calls one in
   # another changed module would keep the old code. Sources changed, so drop every cache.
   find "${WS_ROOT}/install" "${WS_ROOT}"/rl_* -path '*/__pycache__/*' \
     \( -name '*.nbi' -o -name '*.nbc' \) -delete 2>/dev/null || true
+  _link_commands
   echo "${want}" >"${STAMPS}/build"
 }
 
-ws_setup() {
-  _check_tools
-  _setup_venv
-  _export_env
-  _build
+# _source_install: source install/setup.bash, keeping the venv prefix on AMENT_PREFIX_PATH.
+_source_install() {
   # shellcheck disable=SC1091
   set +u; source "${WS_ROOT}/install/setup.bash"; set -u
-  # Sourcing the install tree puts the workspace first; the venv prefix must stay on the path.
   case ":${AMENT_PREFIX_PATH}:" in *":${VENV}:"*) ;; *) export AMENT_PREFIX_PATH="${AMENT_PREFIX_PATH}:${VENV}" ;; esac
+}
+
+ws_setup() {  # [--ray]
+  local start=${SECONDS}
+  _check_tools
+  _setup_venv "$@"
+  _export_env
+  _build
+  _source_install
+  if [ $((SECONDS - start)) -ge 5 ]; then say "set-up done in $((SECONDS - start)) s"; fi
 }

@@ -27,7 +27,10 @@ from rl_experiment.runner import Episode, trial
 
 #: Seconds a stopped worker gets to close its agent and files before it is terminated.
 STOP_TIMEOUT = 10.0
-RAY_HINT = "--backend ray needs the ray package: pip install ray (requirements/direct.txt pins it)"
+RAY_HINT = (
+    "--backend ray needs Ray, an optional extra: scripts/setup.sh --ray "
+    "(or pip install -r requirements/lock-ray.txt)"
+)
 
 
 class TrialError(RuntimeError):
