@@ -207,7 +207,10 @@ _build_summary() {  # how many packages are built, which are building, rl_msgs' 
   busy="$(grep -oE '^(Starting >>>|Finished <<<) [a-z_]+' "$1" 2>/dev/null \
     | awk '{ if ($1 == "Starting") s[$3] = 1; else delete s[$3] } END { for (p in s) printf "%s ", p }')"
   case " ${busy} " in
-    *" rl_msgs "*) step="$(grep -oE '^\[ *[0-9]+%\] [A-Za-z]+ [^/]{0,50}' "$1" | tail -n 1 || true)" ;;
+    *" rl_msgs "*)
+      step="$(grep -E '^\[ *[0-9]+%\] (Building|Generating|Linking)' "$1" | tail -n 1 | sed -E \
+        -e 's|^(\[ *[0-9]+%\]) Building [A-Z+]+ object CMakeFiles/([^/]+)\.dir/.*|\1 compiling \2|' \
+        -e 's|^(\[ *[0-9]+%\]) Linking .* ([^ /]+)$|\1 linking \2|' | cut -c1-80 || true)" ;;
     *) step="" ;;
   esac
   echo "${finished} of 6 packages built${busy:+; building ${busy% }}${step:+: ${step}}"

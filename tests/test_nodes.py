@@ -94,7 +94,7 @@ def test_late_agent_still_gets_description_and_state():
 )
 def test_bad_parameters_give_one_line_error(command, message):
     with NodeProcess(command) as proc:
-        assert proc.wait(30) == 2
+        assert proc.wait(120) == 2
     assert proc.output.count("\n") == 0 and message in proc.output, proc.output
     assert proc.output.startswith(("env: error: ", "agent: error: "))
 
@@ -104,7 +104,7 @@ def test_agent_that_cannot_act_in_the_environment_stops_with_one_line(tmp_path):
     with NodeProcess([ENV, *ros_args(env="taxi")]) as env:
         env.wait_for("serving 'Taxi'")
         with NodeProcess([AGENT, *ros_args(agent="qlearner", bins="3,3")]) as agent:
-            assert agent.wait(30) == 2
+            assert agent.wait(120) == 2
     assert agent.output.splitlines()[-1].startswith(
         "agent: error: agent 'qlearner' cannot act in 'Taxi': bins needs one count per feature"
     ), agent.output
@@ -142,14 +142,16 @@ def test_ctrl_c_while_the_agent_plans_stops_both_nodes_cleanly():
     with NodeProcess([ENV, *ros_args(env="taxi")]) as env:
         env.wait_for("serving 'Taxi'")
         with NodeProcess([AGENT, *ros_args(agent="texplore", actrate=2.0)]) as agent:
-            agent.wait_for("agent 'texplore' ready")
-            time.sleep(1.0)  # in the middle of a half-second planning step
+            # acting, half a second of planning per action: the second progress line comes
+            # after numba has compiled what the first steps needed
+            agent.wait_for(r"episode 1: \d+ actions so far", timeout=300, count=2)
             agent.proc.send_signal(signal.SIGINT)
-            assert agent.wait(20) == 130
+            assert agent.wait(30) == 130
         env.proc.send_signal(signal.SIGTERM)
-        assert env.wait(20) == 143
+        assert env.wait(30) == 143
     for output in (agent.output, env.output):
-        assert "Traceback" not in output and "Failed to publish" not in output, output
+        for sign in ("Traceback", "Failed to publish", "Exception in", "Error occurred"):
+            assert sign not in output, output
 
 
 def test_step_budget_ends_a_domain_that_never_ends():

@@ -72,6 +72,11 @@ def test_manifest_declares_imported_dependencies(package):
     needed.discard(package)
     assert needed <= declared, f"{package}/package.xml lacks {sorted(needed - declared)}"
     assert (WS_ROOT / package / "resource" / package).is_file()
+    if (WS_ROOT / package / "test").is_dir():
+        for_tests = declared | {e.text for e in root.findall("test_depend")}
+        needed = {ROS_KEYS[name] for name in imported_top_levels(package, "test")
+                  if name in ROS_KEYS} - {package}
+        assert needed <= for_tests, f"{package}/package.xml lacks {sorted(needed - for_tests)}"
 
 
 @pytest.mark.parametrize("package", PYTHON_PACKAGES)

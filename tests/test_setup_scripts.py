@@ -161,19 +161,35 @@ def test_demo_stops_cleanly_on_ctrl_c():
                                stdin=subprocess.DEVNULL)
     lines = []
     try:
-        for line in process.stdout:
+        progress = 0
+        for line in process.stdout:  # until the agent acts, numba's compiling done
             lines.append(line)
-            if "agent 'texplore' ready" in line:
+            progress += bool(re.search(r"episode 1: \d+ actions so far", line))
+            if progress == 2:
                 break
         process.send_signal(signal.SIGINT)
-        rest, _ = process.communicate(timeout=30)
+        rest, _ = process.communicate(timeout=60)
     finally:
         if process.poll() is None:
             process.kill()
     output = "".join(lines) + rest
     assert process.returncode == 130, output
     assert "[demo] interrupted; both nodes stopped" in output
-    assert "Traceback" not in output and "Failed to publish" not in output
+    for sign in ("Traceback", "Failed to publish", "Exception in", "Error occurred"):
+        assert sign not in output, output
+
+
+def test_activation_puts_the_commands_on_path():
+    script = (f"source {WS_ROOT}/scripts/activate.sh >/dev/null && command -v env && "
+              "rl-env --help | head -n 1 && rl-agent --help | head -n 1 && "
+              "experiment --help | head -n 1")
+    result = subprocess.run(["bash", "-c", script], capture_output=True, text=True, timeout=120,
+                            env={k: v for k, v in os.environ.items() if k != "PYTHONPATH"})
+    assert result.returncode == 0, result.stderr
+    lines = result.stdout.splitlines()
+    assert lines[0] in ("/usr/bin/env", "/bin/env")  # coreutils' env is not shadowed
+    assert [line.split()[:2] for line in lines[1:]] == [
+        ["usage:", "rl-env"], ["usage:", "rl-agent"], ["usage:", "experiment"]]
 
 
 def test_unreachable_package_index(tmp_path):

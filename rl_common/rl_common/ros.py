@@ -203,13 +203,20 @@ class NodeError(Exception):
     """A node cannot go on (its agent rejects the environment, say): one line, exit code 2."""
 
 
-class _Terminated(KeyboardInterrupt):
-    """SIGTERM arrived: the node stops as after Ctrl-C."""
+class _Stop:
+    """SIGINT and SIGTERM handler: the first asks the spin loop to stop, a second forces it.
 
+    The first signal only sets ``signum``: a callback that is running (an agent's planning
+    step) finishes and publishes with a valid context, and the loop ends before the next.
+    """
 
-def _terminate(signum: int, frame: object) -> None:
-    signal.signal(signal.SIGTERM, signal.SIG_IGN)
-    raise _Terminated
+    def __init__(self) -> None:
+        self.signum: int | None = None
+
+    def __call__(self, signum: int, frame: object) -> None:
+        if self.signum is not None:
+            raise KeyboardInterrupt
+        self.signum = signum
 
 
 #: Exit codes of :func:`run_node`.
@@ -264,9 +271,9 @@ def run_node(
     ``rclpy.try_shutdown(context=self.context)``. A ``ValueError``, ``TypeError``,
     ``OSError`` or parameter error raised while building the node (a bad parameter), or a
     :class:`NodeError` raised while it runs, is reported as one line on stderr with exit
-    code 2, never as a traceback. Ctrl-C (SIGINT) and SIGTERM stop the node cleanly
-    wherever it is (rclpy's own signal handlers are off, so a callback that is running
-    finishes with its context still valid).
+    code 2, never as a traceback. Ctrl-C (SIGINT) and SIGTERM stop the node cleanly: the
+    callback that is running finishes (rclpy's own signal handlers, which would invalidate
+    its context, are off) and the loop ends; a second signal stops it at once.
 
     Returns:
         The process exit code: 0 on a normal end, 2 on bad arguments or parameters or a
@@ -277,9 +284,9 @@ def run_node(
     code = command_line(argv, usage)
     if code is not None:
         return code
-    previous = signal.signal(signal.SIGTERM, _terminate)
+    stop = _Stop()
     # also when started with SIGINT ignored (a background job of a shell script)
-    signal.signal(signal.SIGINT, signal.default_int_handler)
+    previous = {sig: signal.signal(sig, stop) for sig in (signal.SIGINT, signal.SIGTERM)}
     node = None
     try:
         rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
@@ -292,24 +299,22 @@ def run_node(
         executor.add_node(node)
         # EventsExecutor.spin() of rclpy 7.1 busy-waits and misses shutdown; spin_once
         # with a timeout sleeps in C++ until an event comes and returns on shutdown.
-        while rclpy.ok(context=node.context):
+        while stop.signum is None and rclpy.ok(context=node.context):
             executor.spin_once(timeout_sec=0.5)
     except NodeError as exc:
         print(f"{prog}: error: {exc}", file=sys.stderr)
         return EXIT_USAGE
-    except _Terminated:
-        return EXIT_TERMINATED
-    except KeyboardInterrupt:
-        return EXIT_INTERRUPTED
-    except ExternalShutdownException:
+    except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
-        # a second Ctrl-C or SIGTERM must not cut the clean-up short
-        interrupt = signal.signal(signal.SIGINT, signal.SIG_IGN)
-        signal.signal(signal.SIGTERM, signal.SIG_IGN)
+        # a further Ctrl-C or SIGTERM must not cut the clean-up short
+        for sig in previous:
+            signal.signal(sig, signal.SIG_IGN)
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()
-        signal.signal(signal.SIGINT, interrupt)
-        signal.signal(signal.SIGTERM, previous)
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+    if stop.signum is not None:
+        return EXIT_TERMINATED if stop.signum == signal.SIGTERM else EXIT_INTERRUPTED
     return EXIT_DONE
