@@ -28,6 +28,7 @@ from rl_agent.agents.qlearner import QLearner
 from rl_agent.agents.random_agent import RandomAgent
 from rl_agent.agents.sarsa import Sarsa
 from rl_agent.agents.saved_policy import SavedPolicy
+from rl_agent.models.exploration import MODES
 from rl_agent.planners.base import make_discretizer
 from rl_common import Agent, EnvDescription
 from rl_common.options import OptionSpec, lookup, option_specs, validate
@@ -92,6 +93,8 @@ def agent_options(name: str) -> dict[str, OptionSpec]:
             "bins", str, "", arg="bins",
             help='bins for each feature, comma-separated ("12,120,4,10"), instead of nstates.',
         )
+    if "explore" in options:  # the docstring points at MODES; name them
+        options["explore"] = replace(options["explore"], help=f"exploration: {', '.join(MODES)}.")
     for key, value in spec.preset.items():
         options[key] = replace(options[key], default=value)
     return options

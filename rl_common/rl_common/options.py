@@ -183,7 +183,9 @@ def describe_shared(owners: Mapping[str, Mapping[str, OptionSpec]], what: str) -
         if len(helps) == 1:
             text = next(iter(helps))
         else:
-            text = "; ".join(f"{', '.join(names)}: {help_}" for help_, names in helps.items())
+            text = "; ".join(
+                f"{', '.join(names)}: {help_.rstrip('.')}" for help_, names in helps.items()
+            ) + "."
         if len(defaults) == 1 and len(pairs) == len(owners):
             where = f"default {next(iter(defaults))} (every {what})"
         else:

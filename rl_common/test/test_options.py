@@ -1,6 +1,14 @@
 import pytest
 
-from rl_common.options import coerce, lookup, option_specs, validate
+from rl_common.options import (
+    coerce,
+    describe,
+    describe_shared,
+    format_value,
+    lookup,
+    option_specs,
+    validate,
+)
 from rl_common.seeding import SeedLike
 
 
@@ -50,3 +58,53 @@ def test_lookup_lists_valid_names():
 
 def test_coerce_keeps_strings():
     assert coerce(option_specs(Thing)["name"], "y", "thing") == "y"
+
+
+class Documented:
+    """A component.
+
+    Args:
+        desc: not an option.
+        flag: turns the thing on, over
+            two lines with ``literal`` text.
+        rate: how fast.
+    """
+
+    def __init__(self, desc, *, flag: bool = True, rate: float = 0.5):
+        pass
+
+
+class Other:
+    """Another.
+
+    Args:
+        rate: the other's rate.
+    """
+
+    def __init__(self, desc, *, rate: float = 0.5):
+        pass
+
+
+def test_help_comes_from_the_args_section():
+    specs = option_specs(Documented)
+    assert specs["flag"].help == "turns the thing on, over two lines with literal text."
+    assert specs["rate"].help == "how fast."
+    assert option_specs(Thing)["count"].help == ""
+
+
+def test_describe_and_format_value():
+    specs = option_specs(Documented)
+    assert describe(specs["flag"]) == "flag (bool, default true): turns the thing on, over " \
+        "two lines with literal text."
+    assert [format_value(v) for v in (False, 3, 0.5, "", "x", None)] == \
+        ["false", "3", "0.5", "''", "x", "none"]
+
+
+def test_describe_shared_groups_owners_by_help_and_default():
+    owners = {"a": option_specs(Documented), "b": option_specs(Other)}
+    entries = describe_shared(owners, "thing")
+    assert entries == [
+        "flag (bool): turns the thing on, over two lines with literal text. "
+        "[default true for a]",
+        "rate (float): a: how fast; b: the other's rate. [default 0.5 (every thing)]",
+    ]

@@ -13,7 +13,6 @@ from dataclasses import dataclass
 from functools import cache
 from typing import Any
 
-from rl_agent.models.exploration import MODES
 from rl_agent.registry import AGENTS, agent_options
 from rl_env.registry import ENVIRONMENTS
 from rl_env.registry import option_specs as env_options
@@ -24,7 +23,6 @@ ALIASES = {"b": "v", "discountfactor": "gamma"}
 NEGATIONS = {"reltrans": "abstrans", "stochastic": "deterministic"}
 #: Help where the owners' docstrings describe only their own case.
 HELP = {
-    "explore": f"exploration of the model-based agents: {', '.join(MODES)}.",
     "stochastic": "the stochastic version of the domain (noisy moves, random starts; see "
     "the domain's page).",
     "nstates": "bins per state feature: tabular agents learn, model-based agents plan, on "
