@@ -93,7 +93,7 @@ main, ray = resolved("main.json"), resolved("ray.json")
 for name in main:
     if name in ray and ray[name]["version"] != main[name]["version"]:
         sys.exit(f"lock.sh: {name} {ray[name]['version']} with Ray, {main[name]['version']} without")
-skip = {"pip", "setuptools"}
+skip = {"pip"}
 write(req / "lock.txt", [
     "The full, resolved set of pinned packages installed by scripts/setup.sh.",
     "Generated from requirements/direct.txt by scripts/lock.sh; do not edit by hand.",
