@@ -83,8 +83,8 @@ def test_late_agent_still_gets_description_and_state():
         ([AGENT, *ros_args(agent="qlearner", alpha="fast")], "'alpha' of agent 'qlearner' must"),
         # the agent's options are checked at start, before any environment exists
         ([AGENT, *ros_args(agent="texplore", model="foo")], "unknown model 'foo'; valid:"),
-        ([AGENT, *ros_args(agent="texplore", planner="paralleluct")],
-         "unknown planner 'paralleluct'; valid:"),
+        ([AGENT, *ros_args(agent="texplore", planner="parallel")],
+         "unknown planner 'parallel'; valid:"),
         ([AGENT, *ros_args(agent="texplore", gamma=1.5)], "gamma must be in (0, 1]"),
         ([AGENT, *ros_args(agent="qlearner", bins="3,x")], "bins must be comma-separated"),
         ([AGENT, *ros_args(agent="savedpolicy")], "agent 'savedpolicy' needs the filename"),
