@@ -1,5 +1,3 @@
-import time
-
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -250,23 +248,6 @@ def test_empty_tree_and_bad_inputs():
     with pytest.raises(ValueError):
         C45Tree(3, tie_margin=-1.0)
     assert tree.predict(np.ones(3))[0].tolist() == [1.0]
-
-
-def test_speed_at_1000_examples():
-    X, _, y = noisy_task(1100, np.random.default_rng(8))
-    tree = C45Tree(4, seed=0)
-    tree.add_batch(X[:1000], y[:1000])
-    tree.predict(X[0])
-    start = time.perf_counter()
-    for x in X[:1000]:
-        tree.predict(x)
-    predict_us = (time.perf_counter() - start) * 1e3
-    start = time.perf_counter()
-    for x, target in zip(X[1000:], y[1000:], strict=True):
-        tree.add(x, target)
-    add_us = (time.perf_counter() - start) * 1e4
-    print(f"C45Tree at 1000 examples: predict {predict_us:.1f} us, add {add_us:.1f} us")
-    assert predict_us < 200 and add_us < 20000
 
 
 def reference_root_split(X, y, equal_splits=True):

@@ -61,7 +61,7 @@ def test_history_is_zeroed_at_episode_start():
         ({"planner": "astar"}, "unknown planner 'astar'; valid:"),
         ({"explore": "curious"}, "unknown explore 'curious'"),
         ({"model": "tabular", "history": 1}, "does not take a history"),
-        ({"planner": "vi", "history": 2}, "needs the uct, delayeduct or mbs planner"),
+        ({"planner": "vi", "history": 2}, "needs a uct planner or mbs"),
         ({"planner": "mbs"}, "needs the known delay"),
         ({"explore": "variancenovelty", "history": 1}, "does not take a history yet"),
         ({"actrate": 0.0}, "actrate"),
