@@ -329,19 +329,22 @@ class Wrapped(Model):
         return Wrapped(self.model.copy())
 
 
-@pytest.mark.parametrize("k", [0, 1])
-def test_compiled_and_python_model_paths_agree(k, sweep):
+@pytest.mark.parametrize("k, cap", [(0, 0), (1, 0), (1, 24)])
+def test_compiled_and_python_model_paths_agree(k, cap, sweep):
     desc, experiences = sweep
     model = FactoredModel(desc, learner="c45", n_trees=3, history=k, seed=0)
     model.update(experiences[::2])
     root, history = np.array([2.0, 2.0, 1.0, 2.0]), [3] * k
     results = []
     for m in (model, Wrapped(model)):
-        uct = UCT(6, gamma=0.9, max_time=None, max_rollouts=300, history=k, seed=3)
+        uct = UCT(6, gamma=0.9, max_depth=10, max_time=None, max_rollouts=300, history=k,
+                  max_nodes=cap, seed=3)
         uct.set_model(m)
         actions = [uct.best_action(root, history) for _ in range(3)]
-        results.append((actions, uct.q_values(root, history).tolist(), uct.nodes.tolist()))
+        results.append((actions, uct.q_values(root, history).tolist(), uct.nodes.tolist(),
+                        uct.stats))
     assert results[0] == results[1]
+    assert (results[0][3].evictions > 0) == (cap > 0)
 
 
 class Walk(Model):
