@@ -16,7 +16,7 @@ EXPERIMENT = executable("rl_experiment", "experiment")
 COLUMNS = ["seed", "episode", "reward", "steps", "wall_seconds", "agent", "env", "options_hash"]
 
 
-def experiment(*args, timeout=300):  # a hang guard: numba may compile first
+def experiment(*args, timeout=900):  # a hang guard: numba may compile first, slowly
     return subprocess.run([EXPERIMENT, *args], capture_output=True, text=True, timeout=timeout)
 
 
