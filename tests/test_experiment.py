@@ -40,6 +40,7 @@ def test_help_and_a_bad_flag():
     assert result.stderr.count("\n") == 1
 
 
+@pytest.mark.timeout(1800)  # two texplore runs; the first compiles with numba
 def test_same_seed_same_csv_one_line_per_episode(tmp_path):
     args = ["--agent", "texplore", "--env", "fuelworld", "--nepisodes", "2", "--rollouts",
             "10", "--seed", "4"]
