@@ -13,7 +13,7 @@ from dataclasses import replace
 
 import numpy as np
 
-from rl_agent.models.model import Model, Prediction
+from rl_agent.models.model import Change, Model, Prediction
 from rl_common import Experience
 from rl_common.experience import as_state
 
@@ -144,23 +144,28 @@ class ExplorationModel(Model):
         """Number of state features."""
         return int(self.min_state.size)
 
-    def update(self, experiences: Sequence[Experience]) -> bool:
+    def update(self, experiences: Sequence[Experience]) -> Change:
         """Train the wrapped model and record the visited states and actions.
 
         Returns:
-            True if the wrapped model changed or a newly visited state or pair changes a
-            bonus.
+            The wrapped model's change, plus ``Change.OUTCOMES`` when a reward bonus
+            changed: a newly visited state or pair (modes with an ``n`` bonus), or the
+            wrapped model's confidence (``variancenovelty`` with a ``v`` bonus).
 
         Raises:
             ValueError: if a state has the wrong length (nothing is trained or recorded) or
                 the wrapped model rejects the experiences.
         """
         keys = [self._key(e.state) for e in experiences]
-        changed = self.model.update(experiences)
+        changed = Change(self.model.update(experiences))
         new_visit = False
         for key, e in zip(keys, experiences, strict=True):
             new_visit = self._visit(key, e.action) or new_visit
-        return changed or (new_visit and self.n != 0)
+        if new_visit and self.n != 0:
+            changed |= Change.OUTCOMES
+        if changed & Change.CONFIDENCE and self.v != 0:  # the variance bonus moved
+            changed |= Change.OUTCOMES
+        return changed
 
     def query(self, state: np.ndarray, action: int) -> Prediction:
         """Return the wrapped model's prediction with this mode's reward bonus.

@@ -23,8 +23,14 @@ from rl_agent.models.forest import Combination, Forest
 from rl_agent.models.learner import TreeLearner
 from rl_agent.models.linear_splits import LinearSplitsTree
 from rl_agent.models.m5 import M5Tree
-from rl_agent.models.model import Model, Prediction, unknown_prediction
-from rl_agent.models.packed import PackedModel, pack, query_packed
+from rl_agent.models.model import Change, Model, Prediction, unknown_prediction
+from rl_agent.models.packed import (
+    PackedModel,
+    Packer,
+    new_scratch,
+    query_state,
+    scratch_fits,
+)
 from rl_agent.models.stump import Stump
 from rl_common import EnvDescription, Experience
 from rl_common.seeding import SeedLike, make_rng
@@ -33,20 +39,26 @@ from rl_common.seeding import SeedLike, make_rng
 TREE_RANGE_PCT = 0.0001
 #: Probability that a forest skips each split candidate at each build.
 FOREST_FEAT_PCT = 0.2
+#: The history of a query without one.
+_NO_HISTORY = np.zeros(0, dtype=np.int64)
 
 
-def _learner_factory(learner: str, output_range: float, feat_pct: float) -> Callable:
+def _learner_factory(
+    learner: str, output_range: float, feat_pct: float, bounds: tuple[np.ndarray, np.ndarray]
+) -> Callable:
     makers: dict[str, Callable[[int, np.random.Generator], TreeLearner]] = {
         "c45": lambda n, rng: C45Tree(n, feat_pct=feat_pct, seed=rng),
         "stump": lambda n, rng: Stump(n, feat_pct=feat_pct, seed=rng),
         "m5": lambda n, rng: M5Tree(
-            n, output_range=output_range, all_features=True, feat_pct=feat_pct, seed=rng
+            n, output_range=output_range, input_bounds=bounds, all_features=True,
+            feat_pct=feat_pct, seed=rng,
         ),
         "m5subtree": lambda n, rng: M5Tree(
-            n, output_range=output_range, all_features=False, feat_pct=feat_pct, seed=rng
+            n, output_range=output_range, input_bounds=bounds, all_features=False,
+            feat_pct=feat_pct, seed=rng,
         ),
         "linear_splits": lambda n, rng: LinearSplitsTree(
-            n, output_range=output_range, feat_pct=feat_pct, seed=rng
+            n, output_range=output_range, input_bounds=bounds, feat_pct=feat_pct, seed=rng
         ),
     }
     try:
@@ -76,6 +88,13 @@ class FactoredModel(Model):
         m: known threshold (used by the confidence of single trees).
         min_prob: next-state branches less likely than this are dropped.
         seed: random stream of the forests.
+
+    Attributes:
+        generation: the number of updates that reported a change; :attr:`packed` carries
+            the generation it was packed at.
+
+    Raises:
+        ValueError: for a negative history or a ``min_prob`` outside (0, 1].
     """
 
     def __init__(
@@ -93,6 +112,8 @@ class FactoredModel(Model):
     ) -> None:
         if history < 0:
             raise ValueError(f"history must be >= 0, got {history}")
+        if not 0.0 < min_prob <= 1.0:
+            raise ValueError(f"min_prob must be in (0, 1], got {min_prob}")
         self.description = description
         self.n_features = description.num_states
         self.num_actions = description.num_actions
@@ -106,9 +127,14 @@ class FactoredModel(Model):
         outputs = [*ranges, max(description.reward_range, 1e-12)]
         if description.episodic:
             outputs.append(1.0)
+        one_hots = (history + 1) * self.num_actions
+        bounds = (
+            np.concatenate([description.min_state, np.zeros(one_hots)]),
+            np.concatenate([description.max_state, np.ones(one_hots)]),
+        )
         self.forests = []
         for out_range in outputs:
-            make_tree = _learner_factory(learner, float(out_range), feat_pct)
+            make_tree = _learner_factory(learner, float(out_range), feat_pct, bounds)
             threshold = TREE_RANGE_PCT * out_range
             continuous = learner != "c45" and learner != "stump"
             self.forests.append(
@@ -128,7 +154,10 @@ class FactoredModel(Model):
         self.reward_forest = self.forests[self.n_features]
         self.terminal_forest = self.forests[-1] if description.episodic else None
         self.n_experiences = 0
+        self.generation = 0
+        self._packer = Packer()
         self._packed: PackedModel | None = None
+        self._scratch = None  # the work space of query(), made with the first pack
 
     def inputs(self, state: np.ndarray, action: int, history: Sequence[int] = ()) -> np.ndarray:
         """Return the forests' input vector for ``(state, history, action)``.
@@ -164,16 +193,17 @@ class FactoredModel(Model):
         self,
         experiences: Sequence[Experience],
         histories: Sequence[Sequence[int]] | None = None,
-    ) -> bool:
+    ) -> Change:
         """Train on ``experiences``; ``histories[i]`` is the history before experience i.
 
         Terminal transitions train only the reward and termination forests.
 
         Returns:
-            True if any forest changed.
+            What changed in any forest (see :meth:`Forest.add_batch`); a change increments
+            :attr:`generation`.
         """
         if not experiences:
-            return False
+            return Change.NONE
         if histories is None:
             histories = [()] * len(experiences)
         X = np.array(  # noqa: N806
@@ -193,30 +223,55 @@ class FactoredModel(Model):
                 changed |= forest.add_batch(X[live], nxt[:, i])
         self.n_experiences += len(experiences)
         self._packed = None  # repacked at the next query
+        if changed:
+            self.generation += 1
         return changed
 
     def query(self, state: np.ndarray, action: int, history: Sequence[int] = ()) -> Prediction:
         """Return the prediction for ``action`` in ``state`` after ``history``.
 
-        Answered by one compiled call over the packed forests (:mod:`.packed`): reward and
-        termination probability are the means of their forests' distributions (the reward
-        clipped to the description's reward range, which a linear leaf can overshoot); the
-        confidence is (reward + termination + every feature's confidence) / (n + 2).
+        Answered by one compiled call over the packed forests (:mod:`.packed`), which also
+        builds the inputs (as :meth:`inputs`): reward and termination probability are the
+        means of their forests' distributions (the reward clipped to the description's
+        reward range, which a linear leaf can overshoot); the confidence is (reward +
+        termination + every feature's confidence) / (n + 2). Not for concurrent callers
+        (they share one work space): threads use :func:`~.packed.query_packed` with a
+        scratch each.
 
         Raises:
             ValueError: as :meth:`inputs`.
         """
-        x = self.inputs(state, action, history)
+        state = np.asarray(state, dtype=np.float64)
+        if state.shape != (self.n_features,):
+            raise ValueError(
+                f"state must be {self.n_features} finite numbers, got {state.tolist()}"
+            )
+        if not 0 <= action < self.num_actions:
+            raise ValueError(f"action {action} is out of range [0, {self.num_actions})")
+        if len(history) > self.history:
+            raise ValueError(f"history holds {len(history)} actions; k is {self.history}")
         if self.reward_forest.n_examples == 0:
-            return unknown_prediction(x[: self.n_features])
-        states, probs, reward, terminal, confidence = query_packed(self.packed, x)
-        return Prediction(states, probs, float(reward), float(terminal), float(confidence), True)
+            return unknown_prediction(self.inputs(state, action, history)[: self.n_features])
+        packed = self._packed if self._packed is not None else self.packed
+        past = np.asarray(history, dtype=np.int64) if history else _NO_HISTORY
+        status, states, probs, reward, terminal, confidence = query_state(
+            packed.ints, packed.floats, state, int(action), past, self._scratch
+        )
+        if status:
+            self.inputs(state, action, history)  # raises the ValueError that explains it
+        return Prediction(states, probs, reward, terminal, confidence, True)
 
     @property
     def packed(self) -> PackedModel:
-        """The forests packed for compiled queries, repacked after each update."""
+        """The forests packed for compiled queries, tagged with the :attr:`generation`.
+
+        It holds every example learnt so far; it is repacked after updates, reusing the
+        segments of the trees they did not replace.
+        """
         if self._packed is None:
-            self._packed = pack(self)
+            self._packed = self._packer.pack(self, self.generation)
+            if self._scratch is None or not scratch_fits(self._scratch, self._packed):
+                self._scratch = new_scratch(self._packed)
         return self._packed
 
     def copy(self) -> FactoredModel:

@@ -4,6 +4,10 @@ Each training example goes to each tree independently with probability ``assign_
 (0.55); if no tree takes it, one tree drawn at random does. The assignment is made once,
 when the example arrives. Trees differ by their examples and by the split candidates they
 skip (``feat_pct``, given to the trees).
+
+How the trees' predictions combine (the weighted merge of their distributions, and the
+confidence) is implemented once, in compiled helpers that both :meth:`Forest.predict` and
+the packed query (:mod:`rl_agent.models.packed`) call.
 """
 
 from __future__ import annotations
@@ -12,9 +16,11 @@ import copy
 from collections.abc import Callable
 from enum import StrEnum
 
+import numba
 import numpy as np
 
 from rl_agent.models.learner import TreeLearner
+from rl_agent.models.model import TOLERANCE, Change
 from rl_common.seeding import SeedLike, make_rng
 
 #: ln(100): the KL divergence that maps to confidence 0 (a 0.01 probability floor).
@@ -99,9 +105,14 @@ class Forest:
         self.full_tree = (
             make_tree(n_inputs, self.rng) if self.combination is Combination.SEPARATE else None
         )
+        if n_trees == 1:
+            self.trees[0].count_cap = 2 * m  # its leaf counts give the confidence
         self.discrete = self.trees[0].discrete
         self._hits = np.zeros(n_trees)
         self.n_examples = 0
+        # The best tree and the weights at the last reported change (BEST, WEIGHTED).
+        self._reference_best = -1
+        self._reference_weights = np.zeros(n_trees)
 
     @property
     def n_trees(self) -> int:
@@ -113,8 +124,18 @@ class Forest:
         """Each tree's fraction of examples predicted right before training on them."""
         return self._hits / max(1, self.n_examples)
 
-    def add_batch(self, X: np.ndarray, y: np.ndarray) -> bool:  # noqa: N803
-        """Train on examples in order; return True if any tree changed."""
+    def add_batch(self, X: np.ndarray, y: np.ndarray) -> Change:  # noqa: N803
+        """Train on examples in order; return what in the forest's predictions changed.
+
+        Returns:
+            ``Change.OUTCOMES`` when the combined distribution may have moved: AVERAGE, a
+            tree changed; SEPARATE, the full-data tree changed; BEST, the best tree is
+            another one or changed; WEIGHTED, a tree with weight changed or the weights
+            moved by more than :data:`~rl_agent.models.model.TOLERANCE` in sum.
+            ``Change.CONFIDENCE`` when the confidence may have moved: a tree changed (one
+            tree: its leaf counts below 2m, or its predictions, changed). Moves are
+            measured against the forest at its last reported change.
+        """
         X = np.asarray(X, dtype=np.float64)  # noqa: N806
         y = np.asarray(y, dtype=np.float64)
         track = self.combination in (Combination.BEST, Combination.WEIGHTED)
@@ -125,23 +146,66 @@ class Forest:
         targets = np.broadcast_to(y[:, None], take.shape)
         if self.noise > 0:
             targets = targets + self.rng.uniform(-self.noise, self.noise, take.shape)
+        changes = [Change.NONE] * self.n_trees
         if track:
             for i in range(n):
                 for t, tree in enumerate(self.trees):
                     self._hits[t] += self._correct(tree, X[i], y[i])
                     if take[i, t]:
-                        tree.add(X[i], targets[i, t])
-            changed = True
+                        changes[t] |= tree.add(X[i], targets[i, t])
         else:
-            changed = False
             for t, tree in enumerate(self.trees):
                 rows = take[:, t]
                 if rows.any():
-                    changed |= tree.add_batch(X[rows], targets[rows, t])
+                    changes[t] = tree.add_batch(X[rows], targets[rows, t])
+        full = Change.NONE
         if self.full_tree is not None:
-            changed |= self.full_tree.add_batch(X, y)
+            full = self.full_tree.add_batch(X, y)
         self.n_examples += n
-        return changed
+        return self._change(changes, full)
+
+    def _change(self, changes: list[Change], full: Change) -> Change:
+        """Combine the trees' changes as :meth:`add_batch` describes."""
+        moved = [bool(c & Change.OUTCOMES) for c in changes]
+        confidence = any(moved) if self.n_trees > 1 else bool(changes[0])
+        if self.combination is Combination.AVERAGE:
+            outcomes = any(moved)
+        elif self.combination is Combination.SEPARATE:
+            outcomes = bool(full & Change.OUTCOMES)
+        elif self.combination is Combination.BEST:
+            best = int(np.argmax(self._hits))
+            outcomes = best != self._reference_best or moved[best]
+            if outcomes:
+                self._reference_best = best
+        else:
+            weights = self.weights()[: self.n_trees]
+            used = (weights > 0) | (self._reference_weights > 0)
+            outcomes = any(m for m, u in zip(moved, used, strict=True) if u) or (
+                np.abs(weights - self._reference_weights).sum() > TOLERANCE
+            )
+            if outcomes:
+                self._reference_weights = weights
+        return (Change.OUTCOMES if outcomes else Change.NONE) | (
+            Change.CONFIDENCE if confidence else Change.NONE
+        )
+
+    def weights(self) -> np.ndarray:
+        """Return each tree's weight in the combined distribution, the full-data tree last.
+
+        AVERAGE 1/n each, WEIGHTED the trees' shares of correct predictions (1/n each before
+        any), BEST 1 for the most accurate tree, SEPARATE 1 for the full-data tree.
+        """
+        n = self.n_trees
+        w = np.zeros(n + 1)
+        if self.combination is Combination.SEPARATE:
+            w[n] = 1.0
+        elif self.combination is Combination.BEST:
+            w[int(np.argmax(self._hits))] = 1.0
+        elif self.combination is Combination.WEIGHTED and self._hits.sum() > 0:
+            w[:n] = self._hits / self._hits.sum()
+        else:
+            w[:n] = 1.0 / n
+        return w
 
     def _correct(self, tree: TreeLearner, x: np.ndarray, y: float) -> bool:
         values, probs = tree.predict(x)
@@ -150,22 +214,39 @@ class Forest:
         near = np.abs(values - y) <= self.merge_threshold
         return bool(probs[near].sum() > 0.5)
 
+    def _parts(self, x: np.ndarray, full: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Return every tree's distribution at ``x`` as padded ``(values, probs, lengths)``.
+
+        Row t is tree t's; with ``full`` one more row holds the full-data tree's (empty
+        when the forest has none).
+        """
+        parts = [tree.predict(x) for tree in self.trees]
+        if full:
+            tree = self.full_tree
+            parts.append(tree.predict(x) if tree is not None else (np.zeros(0), np.zeros(0)))
+        lengths = np.array([v.size for v, _ in parts], dtype=np.int64)
+        width = max(1, int(lengths.max()))
+        values = np.zeros((len(parts), width))
+        probs = np.zeros((len(parts), width))
+        for t, (v, p) in enumerate(parts):
+            values[t, : v.size] = v
+            probs[t, : v.size] = p
+        return values, probs, lengths
+
     def predict(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Return ``(values, probabilities)``: the combined distribution of the output.
 
-        Before any training both arrays are empty.
+        The trees' distributions are summed with :meth:`weights`; outcomes closer than the
+        merge threshold are one (:func:`combine`). Before any training both arrays are
+        empty.
         """
         if self.n_examples == 0:
             return np.zeros(0), np.zeros(0)
-        if self.combination is Combination.SEPARATE:
-            return self.full_tree.predict(x)
-        if self.combination is Combination.BEST:
-            return self.trees[int(np.argmax(self._hits))].predict(x)
-        weights = np.ones(self.n_trees)
-        if self.combination is Combination.WEIGHTED and self._hits.sum() > 0:
-            weights = self.n_trees * self._hits / self._hits.sum()
-        parts = [tree.predict(x) for tree in self.trees]
-        return merge_distributions(parts, weights / self.n_trees, self.merge_threshold)
+        values, probs, lengths = self._parts(x, full=True)
+        out_v = np.zeros(values.size)
+        out_p = np.zeros(values.size)
+        k = combine(values, probs, lengths, self.weights(), self.merge_threshold, out_v, out_p)
+        return out_v[:k], out_p[:k]
 
     def confidence(self, x: np.ndarray) -> float:
         """Return how much the trees agree at ``x``, in [0, 1] (0 before any training).
@@ -178,11 +259,10 @@ class Forest:
             return 0.0
         if self.n_trees == 1:
             return min(1.0, self.trees[0].leaf_count(x) / (2.0 * self.m))
-        parts = [tree.predict(x) for tree in self.trees]
+        values, probs, lengths = self._parts(x, full=False)
         if self.discrete:
-            return float(np.clip(1.0 - mean_pairwise_kl(parts) / _KL_SCALE, 0.0, 1.0))
-        means = np.array([v @ p if v.size else 0.0 for v, p in parts])
-        return float(np.clip(1.0 - means.std(ddof=1) / self.output_range, 0.0, 1.0))
+            return discrete_confidence(values, probs, lengths, self.n_trees)
+        return continuous_confidence(values, probs, lengths, self.n_trees, self.output_range)
 
     def copy(self) -> Forest:
         """Return an independent forest: training either leaves the other unchanged."""
@@ -195,44 +275,93 @@ class Forest:
         return sum(tree.nbytes for tree in trees)
 
 
-def merge_distributions(
-    parts: list[tuple[np.ndarray, np.ndarray]], weights: np.ndarray, threshold: float
-) -> tuple[np.ndarray, np.ndarray]:
-    """Return the weighted sum of distributions; outcomes within ``threshold`` merge.
+@numba.njit(nogil=True, cache=True, inline="always")
+def combine(values, probs, lengths, weights, threshold, out_v, out_p):  # pragma: no cover
+    """Write the weighted sum of the trees' distributions into ``out_v``, ``out_p``.
 
-    An outcome joins the first already-collected outcome closer than ``threshold`` (the
-    release's rule); the result is normalised to sum to 1.
+    Tree t's distribution is ``values[t, :lengths[t]]`` with ``probs[t, :lengths[t]]``;
+    trees of weight 0 and outcomes of probability 0 are skipped. An outcome joins the first
+    collected outcome closer than ``threshold`` (the release's rule). The result is
+    normalised to sum to 1. Return the number of outcomes.
     """
-    out_values: list[float] = []
-    out_probs: list[float] = []
-    for (values, probs), weight in zip(parts, weights, strict=True):
-        for value, prob in zip(values, probs, strict=True):
-            if prob <= 0:
+    k = 0
+    for t in range(lengths.size):
+        w = weights[t]
+        if w == 0.0:
+            continue
+        for j in range(lengths[t]):
+            p = probs[t, j]
+            if p <= 0:
                 continue
-            for k, seen in enumerate(out_values):
-                if seen == value or abs(seen - value) < threshold:
-                    out_probs[k] += prob * weight
+            v = values[t, j]
+            merged = False
+            for q in range(k):
+                if out_v[q] == v or abs(out_v[q] - v) < threshold:
+                    out_p[q] += p * w
+                    merged = True
                     break
-            else:
-                out_values.append(float(value))
-                out_probs.append(float(prob * weight))
-    probs = np.array(out_probs)
-    return np.array(out_values), probs / probs.sum()
+            if not merged:
+                out_v[k] = v
+                out_p[k] = p * w
+                k += 1
+    if k > 0:
+        s = 0.0
+        for q in range(k):
+            s += out_p[q]
+        for q in range(k):
+            out_p[q] /= s
+    return k
 
 
-def mean_pairwise_kl(parts: list[tuple[np.ndarray, np.ndarray]]) -> float:
-    """Return the mean KL divergence over ordered pairs of distinct distributions."""
-    total, n = 0.0, len(parts)
-    for i in range(n):
-        vi, pi = parts[i]
-        for j in range(n):
-            if i == j:
+@numba.njit(nogil=True, cache=True, inline="always")
+def discrete_confidence(values, probs, lengths, n_trees):  # pragma: no cover (compiled)
+    """Return the confidence of the first ``n_trees`` trees' discrete distributions.
+
+    It is 1 - the mean KL divergence over ordered pairs / ln(100), in [0, 1], with
+    probabilities floored at 0.01.
+    """
+    kl = 0.0
+    for a in range(n_trees):
+        for b in range(n_trees):
+            if a == b:
                 continue
-            vj, pj = parts[j]
-            for value, prob in zip(vi, pi, strict=True):
-                if prob <= 0:
+            for j in range(lengths[a]):
+                p = probs[a, j]
+                if p <= 0:
                     continue
-                match = pj[vj == value]
-                q = max(float(match.sum()), _KL_FLOOR) if match.size else _KL_FLOOR
-                total += prob * np.log(prob / q)
-    return total / (n * (n - 1))
+                q = 0.0
+                found = False
+                for jj in range(lengths[b]):
+                    if values[b, jj] == values[a, j]:
+                        q += probs[b, jj]
+                        found = True
+                if not found or q < _KL_FLOOR:
+                    q = _KL_FLOOR
+                if p != q:  # (equal ones add p log 1 = 0)
+                    kl += p * np.log(p / q)
+    c = 1.0 - kl / (n_trees * (n_trees - 1)) / _KL_SCALE
+    return min(1.0, max(0.0, c))
+
+
+@numba.njit(nogil=True, cache=True, inline="always")
+def continuous_confidence(values, probs, lengths, n_trees, output_range):  # pragma: no cover
+    """Return the confidence of the first ``n_trees`` trees' continuous predictions.
+
+    It is 1 - sd(the trees' mean predictions) / ``output_range``, in [0, 1] (a tree
+    without a prediction counts as predicting 0).
+    """
+    mean = 0.0
+    for a in range(n_trees):
+        m = 0.0
+        for j in range(lengths[a]):
+            m += values[a, j] * probs[a, j]
+        mean += m
+    mean /= n_trees
+    var = 0.0
+    for a in range(n_trees):
+        m = 0.0
+        for j in range(lengths[a]):
+            m += values[a, j] * probs[a, j]
+        var += (m - mean) ** 2
+    sd = np.sqrt(var / (n_trees - 1))
+    return min(1.0, max(0.0, 1.0 - sd / output_range))

@@ -8,7 +8,8 @@ from abc import ABC, abstractmethod
 import numpy as np
 
 from rl_agent.models.buffer import ExampleBuffer
-from rl_agent.models.flat_tree import FlatTree
+from rl_agent.models.flat_tree import FlatTree, tree_change
+from rl_agent.models.model import TOLERANCE, Change
 from rl_common.seeding import SeedLike, make_rng
 
 
@@ -16,7 +17,14 @@ class TreeLearner(ABC):
     """An incrementally trained tree that maps an input vector to a distribution of outputs.
 
     Subclasses implement :meth:`_learn` (update ``self.tree`` after new examples were
-    appended to ``self.data``) and :meth:`predict`.
+    appended to ``self.data``) and :meth:`predict`. ``self.tree`` is replaced, never
+    modified, so a tree handed out stays valid.
+
+    Training reports what changed against the *reference*: the tree as it was when the
+    learner last reported a change. A discrete tree changed when some output's probability
+    moved by more than :data:`~rl_agent.models.model.TOLERANCE` anywhere; a linear tree when
+    its prediction can move by more than that fraction of the output range over the box of
+    inputs (see :meth:`_change_box`). Small moves add up until they are reported.
 
     Args:
         n_inputs: length of every input vector.
@@ -27,6 +35,8 @@ class TreeLearner(ABC):
     Attributes:
         discrete: True if outputs are classes (a distribution over seen values), False if
             continuous (one predicted value with probability 1).
+        count_cap: leaf counts up to this value are outputs too (a one-tree forest's
+            confidence is its leaf count / 2m); 0 (the default): they are not.
     """
 
     discrete: bool = True
@@ -43,18 +53,29 @@ class TreeLearner(ABC):
         self.tree = FlatTree()
         #: Number of full or partial rebuilds so far (build-on-error skips some).
         self.rebuilds = 0
+        self.count_cap = 0
+        #: The tree at the last reported change (None before any training).
+        self._reference: FlatTree | None = None
+        #: The largest move of a prediction that is no change (see the class docstring).
+        self._tolerance = TOLERANCE
 
     @property
     def n_examples(self) -> int:
         """Number of training examples so far."""
         return self.data.size
 
-    def add(self, x: np.ndarray, y: float) -> bool:
-        """Train on one example; return True if the tree (its splits or leaves) changed."""
+    def add(self, x: np.ndarray, y: float) -> Change:
+        """Train on one example; return what changed (see :meth:`add_batch`)."""
         return self.add_batch(np.asarray(x, dtype=np.float64)[None, :], np.array([y], float))
 
-    def add_batch(self, X: np.ndarray, y: np.ndarray) -> bool:  # noqa: N803
-        """Train on several examples, in order; return True if the tree changed.
+    def add_batch(self, X: np.ndarray, y: np.ndarray) -> Change:  # noqa: N803
+        """Train on several examples, in order; return what changed against the reference.
+
+        Returns:
+            ``Change.OUTCOMES`` if a prediction moved beyond the tolerance (always on the
+            first training), else ``Change.CONFIDENCE`` if a leaf count below
+            ``count_cap`` changed, else ``Change.NONE``; any change makes the current tree
+            the reference.
 
         Raises:
             ValueError: if the shapes do not match ``n_inputs`` or a value is not finite.
@@ -70,11 +91,36 @@ class TreeLearner(ABC):
             raise ValueError("inputs and targets must be finite")
         first = self.data.size
         self.data.extend(X, y)
-        return self._learn(first)
+        if not self._learn(first):
+            return Change.NONE
+        if self._reference is None:
+            change = Change.ALL if self.count_cap else Change.OUTCOMES
+        else:
+            lo, hi = self._change_box()
+            change = tree_change(
+                self.tree, self._reference, linear=not self.discrete, lo=lo, hi=hi,
+                tol=self._tolerance, count_cap=self.count_cap,
+            )
+        if change:
+            self._reference = self.tree
+        return change
+
+    def _change_box(self) -> tuple[np.ndarray, np.ndarray]:
+        """Return the box of inputs over which trees are compared: all of them.
+
+        A discrete tree's outputs do not depend on where in a leaf an input lies, so the
+        comparison needs no bounds.
+        """
+        return np.full(self.n_inputs, -np.inf), np.full(self.n_inputs, np.inf)
 
     @abstractmethod
     def _learn(self, first: int) -> bool:
-        """Update the tree after examples ``first ..`` were appended; return if it changed."""
+        """Update the tree after examples ``first ..`` were appended.
+
+        Returns:
+            True if ``self.tree`` was replaced (its predictions may differ), False if it
+            is the same object.
+        """
 
     @abstractmethod
     def predict(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -12,23 +12,21 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-from rl_agent.models.learner import TreeLearner
 from rl_agent.models.m5 import (
     MIN_SDR_FRACTION,
+    LinearTreeLearner,
     build_seed,
     candidates,
-    checked_range,
     compact,
     fit_linear,
     flat_linear_tree,
     mispredicted,
     partition,
-    predict_linear,
 )
 from rl_common.seeding import SeedLike
 
 
-class LinearSplitsTree(TreeLearner):
+class LinearSplitsTree(LinearTreeLearner):
     """A tree with linear leaves whose splits most reduce the linear-fit error.
 
     Args:
@@ -36,25 +34,28 @@ class LinearSplitsTree(TreeLearner):
         output_range: range of the output; a split must reduce the mean absolute error by
             ``1e-4 * output_range`` (and a non-root node whose fit is that good is a leaf).
             A zero range is treated as 1.
+        input_bounds: see :class:`~rl_agent.models.m5.LinearTreeLearner`.
         feat_pct: probability of skipping each split candidate, redrawn every build.
         seed: random stream for the candidate skipping.
 
     Raises:
-        ValueError: if ``output_range`` is negative or not finite.
+        ValueError: as :class:`~rl_agent.models.m5.LinearTreeLearner`.
     """
-
-    discrete = False
 
     def __init__(
         self,
         n_inputs: int,
         *,
         output_range: float = 1.0,
+        input_bounds: tuple[np.ndarray, np.ndarray] | None = None,
         feat_pct: float = 0.0,
         seed: SeedLike = None,
     ) -> None:
-        super().__init__(n_inputs, feat_pct=feat_pct, seed=seed)
-        self.min_error = MIN_SDR_FRACTION * checked_range(output_range)
+        super().__init__(
+            n_inputs, output_range=output_range, input_bounds=input_bounds, feat_pct=feat_pct,
+            seed=seed,
+        )
+        self.min_error = MIN_SDR_FRACTION * self.output_range
 
     def _learn(self, first: int) -> bool:
         if first > 0 and not mispredicted(self.tree, self.data.X[first:], self.data.y[first:]):
@@ -69,14 +70,6 @@ class LinearSplitsTree(TreeLearner):
         self.tree = flat_linear_tree(*arrays)
         self.rebuilds += 1
         return True
-
-    def predict(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Return the leaf's linear prediction for ``x`` with probability 1.
-
-        Raises:
-            ValueError: if ``x`` does not have ``n_inputs`` finite values.
-        """
-        return predict_linear(self, x)
 
 
 @numba.njit(nogil=True, cache=True)

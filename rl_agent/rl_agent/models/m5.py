@@ -17,6 +17,7 @@ import numpy as np
 
 from rl_agent.models.flat_tree import FlatTree
 from rl_agent.models.learner import TreeLearner
+from rl_agent.models.model import TOLERANCE
 from rl_common.seeding import SeedLike
 
 #: A split must reduce the output's standard deviation by this fraction of its range.
@@ -28,21 +29,24 @@ MAX_CANDIDATES = 100
 _EIG_CUTOFF = 1e-10
 
 
-class M5Tree(TreeLearner):
-    """An M5 model tree predicting one continuous output with probability 1.
+class LinearTreeLearner(TreeLearner):
+    """A tree learner with linear leaves predicting one continuous output (M5, linear splits).
 
     Args:
         n_inputs: length of every input vector.
-        output_range: range of the output (the feature's or the reward's); splits must
-            reduce the standard deviation by ``1e-4 * output_range``. A zero range is
-            treated as 1.
-        all_features: fit each node's linear model on all inputs (the release's default),
-            else only on the inputs used by the subtree it may replace.
+        output_range: range of the output (the feature's or the reward's); a zero range is
+            treated as 1. A rebuilt tree is a change when its prediction can move by more
+            than ``TOLERANCE * output_range``.
+        input_bounds: ``(minima, maxima)`` of the inputs queries may take (the factored
+            model's feature ranges and one-hot bounds); trees are compared over the box of
+            these and of the training inputs (without them, of the training inputs only:
+            the linear leaves extrapolate beyond them).
         feat_pct: probability of skipping each split candidate, redrawn every build.
         seed: random stream for the candidate skipping.
 
     Raises:
-        ValueError: if ``output_range`` is negative or not finite.
+        ValueError: if ``output_range`` is negative or not finite, or the bounds do not
+            have ``n_inputs`` values each.
     """
 
     discrete = False
@@ -52,12 +56,85 @@ class M5Tree(TreeLearner):
         n_inputs: int,
         *,
         output_range: float = 1.0,
-        all_features: bool = True,
+        input_bounds: tuple[np.ndarray, np.ndarray] | None = None,
         feat_pct: float = 0.0,
         seed: SeedLike = None,
     ) -> None:
         super().__init__(n_inputs, feat_pct=feat_pct, seed=seed)
-        self.min_sdr = MIN_SDR_FRACTION * checked_range(output_range)
+        self.output_range = checked_range(output_range)
+        self._tolerance = TOLERANCE * self.output_range
+        if input_bounds is None:
+            self._bounds = (np.full(n_inputs, np.inf), np.full(n_inputs, -np.inf))
+        else:
+            lo, hi = (np.asarray(b, dtype=np.float64) for b in input_bounds)
+            if lo.shape != (n_inputs,) or hi.shape != (n_inputs,):
+                raise ValueError(
+                    f"input_bounds must hold {n_inputs} minima and maxima, got "
+                    f"{lo.shape} and {hi.shape}"
+                )
+            self._bounds = (lo, hi)
+
+    def _change_box(self) -> tuple[np.ndarray, np.ndarray]:
+        """Return the box of the input bounds and of the training inputs so far."""
+        X = self.data.X  # noqa: N806
+        lo, hi = self._bounds
+        return np.minimum(lo, X.min(axis=0)), np.maximum(hi, X.max(axis=0))
+
+    def predict(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Return the leaf's linear prediction for ``x`` with probability 1.
+
+        Before any training both arrays are empty.
+
+        Raises:
+            ValueError: if ``x`` does not have ``n_inputs`` finite values.
+        """
+        x = np.asarray(x, dtype=np.float64)
+        if x.shape != (self.n_inputs,):
+            raise ValueError(f"expected an input of shape ({self.n_inputs},), got {x.shape}")
+        if self.n_examples == 0:
+            if not np.isfinite(x).all():
+                raise ValueError("inputs must be finite")
+            return np.zeros(0), np.zeros(0)
+        t = self.tree
+        value = _predict(t.feature, t.threshold, t.left, t.right, t.leaf, t.coef, x)
+        if not np.isfinite(value):
+            raise ValueError("inputs must be finite")
+        return np.array([value]), np.ones(1)
+
+
+class M5Tree(LinearTreeLearner):
+    """An M5 model tree predicting one continuous output with probability 1.
+
+    Args:
+        n_inputs: length of every input vector.
+        output_range: range of the output (the feature's or the reward's); splits must
+            reduce the standard deviation by ``1e-4 * output_range``. A zero range is
+            treated as 1.
+        input_bounds: see :class:`LinearTreeLearner`.
+        all_features: fit each node's linear model on all inputs (the release's default),
+            else only on the inputs used by the subtree it may replace.
+        feat_pct: probability of skipping each split candidate, redrawn every build.
+        seed: random stream for the candidate skipping.
+
+    Raises:
+        ValueError: as :class:`LinearTreeLearner`.
+    """
+
+    def __init__(
+        self,
+        n_inputs: int,
+        *,
+        output_range: float = 1.0,
+        input_bounds: tuple[np.ndarray, np.ndarray] | None = None,
+        all_features: bool = True,
+        feat_pct: float = 0.0,
+        seed: SeedLike = None,
+    ) -> None:
+        super().__init__(
+            n_inputs, output_range=output_range, input_bounds=input_bounds, feat_pct=feat_pct,
+            seed=seed,
+        )
+        self.min_sdr = MIN_SDR_FRACTION * self.output_range
         self.all_features = all_features
         # Row j lists the examples sorted (stably) by input j, kept up to date on every add.
         self._order = np.empty((n_inputs, 0), dtype=np.int64)
@@ -85,14 +162,6 @@ class M5Tree(TreeLearner):
         self.rebuilds += 1
         return True
 
-    def predict(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Return the leaf's linear prediction for ``x`` with probability 1.
-
-        Raises:
-            ValueError: if ``x`` does not have ``n_inputs`` finite values.
-        """
-        return predict_linear(self, x)
-
 
 def checked_range(output_range: float) -> float:
     """Return ``output_range``, or 1 if it is zero.
@@ -115,26 +184,6 @@ def mispredicted(tree: FlatTree, X: np.ndarray, y: np.ndarray) -> bool:  # noqa:
     return bool(
         _any_error(tree.feature, tree.threshold, tree.left, tree.right, tree.leaf, tree.coef, X, y)
     )
-
-
-def predict_linear(learner: TreeLearner, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Return ``(values, probs)`` of a linear tree learner for ``x`` (empty before training).
-
-    Raises:
-        ValueError: if ``x`` does not have ``n_inputs`` finite values.
-    """
-    x = np.asarray(x, dtype=np.float64)
-    if x.shape != (learner.n_inputs,):
-        raise ValueError(f"expected an input of shape ({learner.n_inputs},), got {x.shape}")
-    if learner.n_examples == 0:
-        if not np.isfinite(x).all():
-            raise ValueError("inputs must be finite")
-        return np.zeros(0), np.zeros(0)
-    t = learner.tree
-    value = _predict(t.feature, t.threshold, t.left, t.right, t.leaf, t.coef, x)
-    if not np.isfinite(value):
-        raise ValueError("inputs must be finite")
-    return np.array([value]), np.ones(1)
 
 
 def flat_linear_tree(

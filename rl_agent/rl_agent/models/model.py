@@ -5,10 +5,31 @@ from __future__ import annotations
 from abc import ABC, abstractmethod
 from collections.abc import Sequence
 from dataclasses import dataclass
+from enum import IntFlag
 
 import numpy as np
 
 from rl_common import Experience
+
+#: How much a prediction must move for a model to report a change: 1e-3 of probability for
+#: discrete outputs (the factored model's ``min_prob``: next states rarer than that are dropped
+#: anyway), 1e-3 of the output's range for continuous ones and for expected rewards.
+TOLERANCE = 1e-3
+
+
+class Change(IntFlag):
+    """What a model update may have changed in the model's predictions (falsy: nothing).
+
+    Changes are measured against the model as it was at the last reported change, so that
+    small moves below :data:`TOLERANCE` add up until they are reported.
+    """
+
+    NONE = 0
+    OUTCOMES = 1
+    """Next states, their probabilities, the reward, the termination or the known flag."""
+    CONFIDENCE = 2
+    """The confidence only (no planner reads it; exploration bonuses may)."""
+    ALL = OUTCOMES | CONFIDENCE
 
 
 @dataclass(frozen=True)
@@ -57,8 +78,11 @@ class Model(ABC):
     """A learned model of the environment's transitions, rewards and terminations."""
 
     @abstractmethod
-    def update(self, experiences: Sequence[Experience]) -> bool:
-        """Train on ``experiences`` (in order); return True if any prediction may have changed."""
+    def update(self, experiences: Sequence[Experience]) -> Change:
+        """Train on ``experiences`` (in order); return what in the predictions may have changed.
+
+        A model that cannot tell returns ``Change.ALL`` whenever it learnt anything.
+        """
 
     @abstractmethod
     def query(self, state: np.ndarray, action: int) -> Prediction:

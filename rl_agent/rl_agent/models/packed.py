@@ -1,15 +1,20 @@
 """A factored model's forests packed into flat arrays, and the compiled query over them.
 
-:meth:`FactoredModel.query` in Python walks 5 trees for every output and combines their
+Asking the forests from Python walks 5 trees for every output and combines their
 distributions: tens of microseconds. The planner asks the model at every simulated step,
-so :func:`pack` concatenates every tree of every forest into one set of arrays after each
-update, and :func:`query_packed` answers a query in one compiled call that releases the
-GIL. Both give the same predictions (``rl_agent/test/test_packed.py``).
+so a :class:`Packer` concatenates every tree of every forest into one integer and one float
+array (:class:`PackedModel`) after each update, and :func:`query_packed` answers a query in
+one compiled call that releases the GIL. Both give the same predictions: the forests'
+combination and confidence are the compiled helpers of :mod:`rl_agent.models.forest`
+(``rl_agent/test/test_packed.py``).
 
 Each output (every feature, the reward, the termination) has ``n_trees`` forest trees plus
-an optional full-data tree (the SEPARATE combination). ``weights[o, t]`` is tree t's weight
-in output o's prediction (AVERAGE 1/n, WEIGHTED accuracy-based, BEST one-hot, SEPARATE only
-the full tree); the forest trees give the confidence.
+a slot for the full-data tree (the SEPARATE combination; an empty tree otherwise).
+``weights[o, t]`` is tree t's weight in output o's prediction (:meth:`Forest.weights`); the
+forest trees give the confidence.
+
+Packing keeps each tree's arrays (its *segment*) until the tree is replaced, so a repack
+after an update that replaced a few trees only concatenates.
 """
 
 from __future__ import annotations
@@ -20,340 +25,507 @@ import numba
 import numpy as np
 
 from rl_agent.models.flat_tree import FlatTree
-from rl_agent.models.forest import Combination, Forest
-
-_KL_SCALE = float(np.log(100.0))
-_KL_FLOOR = 0.01
-
+from rl_agent.models.forest import combine, continuous_confidence, discrete_confidence
 
 #: Order of the integer and the float arrays inside a :class:`PackedModel`.
-INT_FIELDS = ("feature", "equal", "left", "right", "leaf", "node_off", "leaf_off", "start",
+INT_FIELDS = ("nodes", "v_lo", "v_hi", "node_off", "leaf_off", "value_off", "coef_off",
               "discrete")
-FLOAT_FIELDS = ("threshold", "leaf_n", "values", "counts", "coef", "weights", "threshold_out",
-                "out_range", "params", "bounds")
+FLOAT_FIELDS = ("leaf_n", "values", "probs", "coef", "weights", "threshold_out", "out_range",
+                "params", "bounds")
+#: Order of the numbers in the ``params`` array.
+PARAMS = ("n_features", "n_trees", "slots", "relative", "episodic", "m", "min_prob", "width",
+          "n_inputs", "min_reward", "max_reward", "history", "num_actions")
+#: Most next-state branches the scratch space holds without allocating (min_prob 1e-3 keeps
+#: at most 1000).
+_MAX_ROWS = 4096
+
+
+class Packed(NamedTuple):
+    """The arrays and numbers of a :class:`PackedModel`, by name (views of its two arrays).
+
+    ``nodes`` holds three numbers per node: the test (``2 * input + 1`` for ``x == v``,
+    ``2 * input`` for ``x <= v``, -1 at a leaf), the threshold ``v`` (its float64 bits;
+    ``node_values`` is the same memory read as floats), and the left child (the right one
+    follows it) or, at a leaf, the leaf's index within its tree.
+    """
+
+    nodes: np.ndarray
+    node_values: np.ndarray
+    v_lo: np.ndarray
+    v_hi: np.ndarray
+    node_off: np.ndarray
+    leaf_off: np.ndarray
+    value_off: np.ndarray
+    coef_off: np.ndarray
+    discrete: np.ndarray
+    leaf_n: np.ndarray
+    values: np.ndarray
+    probs: np.ndarray
+    coef: np.ndarray
+    weights: np.ndarray
+    threshold_out: np.ndarray
+    out_range: np.ndarray
+    bounds: np.ndarray
+    n_features: int
+    n_trees: int
+    slots: int
+    relative: bool
+    episodic: bool
+    m: float
+    min_prob: float
+    width: int
+    n_inputs: int
+    min_reward: float
+    max_reward: float
+    history: int
+    num_actions: int
 
 
 class PackedModel(NamedTuple):
-    """Every tree of a factored model in two flat arrays (see the module docstring).
+    """Every tree of a factored model in two flat arrays, and the model's generation.
 
     ``ints`` starts with ``len(INT_FIELDS) + 1`` offsets, then holds the integer arrays of
     :data:`INT_FIELDS` one after the other; ``floats`` likewise (offsets stored as floats)
-    for :data:`FLOAT_FIELDS`. Two arrays cross into compiled code much faster than
-    eighteen. ``params`` is ``[n_features, n_trees, slots, relative, episodic, m, min_prob,
-    width, n_inputs, min_reward, max_reward]``; ``coef`` is ``(leaves, n_inputs + 1)`` and
-    ``weights`` ``(outputs, slots)``, both flattened; ``bounds`` is the features' minima
-    then maxima.
+    for :data:`FLOAT_FIELDS`. Tree ``t`` (output ``o``, slot ``s``: ``t = o * slots + s``)
+    has its nodes from ``node_off[t]`` (three numbers each, see :class:`Packed`), its
+    leaves from ``leaf_off[t]``; leaf ``j``'s outcomes are ``values``/``probs`` from
+    ``value_off[t] + v_lo[j]`` to ``value_off[t] + v_hi[j]`` (discrete trees) and its
+    linear model is row ``coef_off[t] + j`` of ``coef`` (``(rows, n_inputs + 1)``,
+    flattened; linear trees). ``weights`` is ``(outputs, slots)``, flattened; ``params``
+    holds :data:`PARAMS`; ``bounds`` the features' minima then maxima.
+
+    Attributes:
+        generation: the model's :attr:`~rl_agent.models.factored.FactoredModel.generation`
+            when it was packed (0 for a pack made outside a model).
+        views: the arrays by name (:func:`unpack`), made once when packing so that compiled
+            callers do not decode them at every query; None: decoded per query. Python
+            callers crossing into compiled code pay for every array of it; two arrays cross
+            much faster (:func:`query_state` takes those).
     """
 
     ints: np.ndarray
     floats: np.ndarray
+    generation: int = 0
+    views: Packed | None = None
 
 
-def _concat(parts: list[np.ndarray], dtype: type) -> np.ndarray:
-    offsets = np.cumsum([0] + [p.size for p in parts]) + len(parts) + 1
-    return np.concatenate([offsets.astype(dtype)] + [p.ravel().astype(dtype) for p in parts])
+class QueryScratch(NamedTuple):
+    """Work space of one query, reusable across queries of the same model (one caller).
+
+    ``tree_v``/``tree_p``/``tree_len``: the distribution of each tree of one output;
+    ``out_v``/``out_p``/``out_len``/``conf``: each output's combined distribution and
+    confidence; ``feat_v``/``feat_p``: one feature's next values; ``states``/``probs``: two
+    alternating sets of next-state branches.
+    """
+
+    tree_v: np.ndarray
+    tree_p: np.ndarray
+    tree_len: np.ndarray
+    out_v: np.ndarray
+    out_p: np.ndarray
+    out_len: np.ndarray
+    conf: np.ndarray
+    feat_v: np.ndarray
+    feat_p: np.ndarray
+    states: np.ndarray
+    probs: np.ndarray
 
 
-def _forest_weights(forest: Forest) -> np.ndarray:
-    n = forest.n_trees
-    w = np.zeros(n + 1)
-    if forest.combination is Combination.SEPARATE:
-        w[n] = 1.0
-    elif forest.combination is Combination.BEST:
-        w[int(np.argmax(forest._hits))] = 1.0  # noqa: SLF001
-    elif forest.combination is Combination.WEIGHTED and forest._hits.sum() > 0:  # noqa: SLF001
-        w[:n] = forest._hits / forest._hits.sum()  # noqa: SLF001
-    else:
-        w[:n] = 1.0 / n
-    return w
+def _node_records(tree: FlatTree) -> np.ndarray:
+    """Return the tree's nodes as the three numbers each of :class:`Packed`'s ``nodes``."""
+    internal = tree.feature >= 0
+    if (tree.right[internal] != tree.left[internal] + 1).any():
+        raise ValueError("a packed tree needs every right child right after the left one")
+    records = np.empty((tree.n_nodes, 3), dtype=np.int64)
+    records[:, 0] = np.where(internal, 2 * tree.feature + tree.equal, -1)
+    records[:, 1] = tree.threshold.view(np.int64)
+    records[:, 2] = np.where(internal, tree.left, tree.leaf)
+    return records.ravel()
 
 
-def pack(model) -> PackedModel:  # noqa: ANN001 (a FactoredModel; import cycle)
-    """Return the packed arrays of ``model``'s forests (call again after every update)."""
-    forests = model.forests
-    n_trees = forests[0].n_trees
-    slots = n_trees + 1
-    empty = FlatTree()
-    trees: list[FlatTree] = []
-    for forest in forests:
-        members = [t.tree for t in forest.trees]
-        members.append(forest.full_tree.tree if forest.full_tree is not None else empty)
-        trees.extend(members)
-    n_inputs = model.n_inputs
-    node_off = np.zeros(len(trees), dtype=np.int64)
-    leaf_off = np.zeros(len(trees), dtype=np.int64)
-    n_nodes = n_leaves = 0
-    for i, tree in enumerate(trees):
-        node_off[i], leaf_off[i] = n_nodes, n_leaves
-        n_nodes += tree.n_nodes
-        n_leaves += tree.n_leaves
-    start = np.zeros(n_leaves + 1, dtype=np.int64)
-    values, counts, coefs = [], [], []
-    pos = 0
-    for i, tree in enumerate(trees):
-        base = leaf_off[i]
-        start[base : base + tree.n_leaves] = tree.start[: tree.n_leaves] + pos
-        pos += int(tree.start[tree.n_leaves]) if tree.start.size > tree.n_leaves else 0
-        values.append(tree.values)
-        counts.append(tree.counts)
-        coef = np.zeros((tree.n_leaves, n_inputs + 1))
-        if tree.coef.shape == (tree.n_leaves, n_inputs + 1):
+class Packer:
+    """Packs a factored model's forests, reusing the pieces of trees not replaced since.
+
+    Each tree slot keeps its pieces of every per-tree array and their sizes (nodes, leaves,
+    outcomes, linear-model rows) until another tree takes the slot.
+    """
+
+    def __init__(self) -> None:
+        self._trees: list[FlatTree | None] = []
+        self._ints: list[list[np.ndarray]] = [[], [], []]  # nodes, v_lo, v_hi
+        self._floats: list[list[np.ndarray]] = [[], [], [], []]  # leaf_n, values, probs, coef
+        self._sizes = np.zeros((4, 0), dtype=np.int64)
+        self._widths = np.zeros(0, dtype=np.int64)
+
+    def _place(self, i: int, tree: FlatTree, discrete: bool, n_inputs: int) -> None:
+        """Store the pieces of ``tree`` in slot ``i`` (leaf frequencies computed here)."""
+        n_leaves = tree.n_leaves
+        start = tree.start[: n_leaves + 1]
+        values = probs = np.zeros(0)
+        width = 1
+        if discrete and tree.values.size:
+            sizes = np.diff(start)
+            probs = tree.counts / np.repeat(np.add.reduceat(tree.counts, start[:-1]), sizes)
+            values = tree.values
+            width = int(sizes.max())
+        if discrete or tree.coef.shape != (n_leaves, n_inputs + 1):
+            coef = np.zeros((0 if discrete else n_leaves, n_inputs + 1))
+        else:
             coef = tree.coef
-        coefs.append(coef)
-    start[n_leaves] = pos
-    cat = np.concatenate
-    ints = {
-        "feature": cat([t.feature for t in trees]),
-        "equal": cat([t.equal for t in trees]),
-        "left": cat([t.left for t in trees]),
-        "right": cat([t.right for t in trees]),
-        "leaf": cat([t.leaf for t in trees]),
-        "node_off": node_off,
-        "leaf_off": leaf_off,
-        "start": start,
-        "discrete": np.array([int(f.discrete) for f in forests]),
-    }
-    floats = {
-        "threshold": cat([t.threshold for t in trees]),
-        "leaf_n": cat([t.leaf_n for t in trees]),
-        "values": cat(values),
-        "counts": cat(counts),
-        "coef": cat(coefs),
-        "weights": np.array([_forest_weights(f) for f in forests]),
-        "threshold_out": np.array([f.merge_threshold for f in forests]),
-        "out_range": np.array([f.output_range for f in forests]),
-        "params": np.array(
-            [
-                model.n_features,
-                n_trees,
-                slots,
-                float(model.relative),
-                float(model.terminal_forest is not None),
-                float(forests[0].m),
-                model.min_prob,
-                max(1, int(np.diff(start).max(initial=1))),
-                n_inputs,
-                model.description.min_reward,
-                model.description.max_reward,
-            ]
-        ),
-        "bounds": np.concatenate([model.description.min_state, model.description.max_state]),
-    }
-    return PackedModel(
-        _concat([ints[k] for k in INT_FIELDS], np.int64),
-        _concat([floats[k] for k in FLOAT_FIELDS], np.float64),
+        self._trees[i] = tree
+        for pieces, piece in zip(self._ints, (_node_records(tree), start[:-1], start[1:]),
+                                 strict=True):
+            pieces[i] = piece
+        for pieces, piece in zip(self._floats, (tree.leaf_n.astype(np.float64), values, probs,
+                                                coef.ravel()), strict=True):
+            pieces[i] = piece
+        self._sizes[:, i] = (tree.n_nodes, n_leaves, values.size, coef.shape[0])
+        self._widths[i] = width
+
+    def pack(self, model, generation: int = 0) -> PackedModel:  # noqa: ANN001 (FactoredModel)
+        """Return the packed arrays of ``model``'s forests, tagged with ``generation``."""
+        forests = model.forests
+        n_trees = forests[0].n_trees
+        slots = n_trees + 1
+        if len(self._trees) != slots * len(forests):
+            n = slots * len(forests)
+            self._trees = [None] * n
+            self._ints = [[np.zeros(0, dtype=np.int64)] * n for _ in self._ints]
+            self._floats = [[np.zeros(0)] * n for _ in self._floats]
+            self._sizes = np.zeros((4, n), dtype=np.int64)
+            self._widths = np.ones(n, dtype=np.int64)
+        empty = FlatTree()
+        for o, forest in enumerate(forests):
+            members = [t.tree for t in forest.trees]
+            members.append(forest.full_tree.tree if forest.full_tree is not None else empty)
+            for s, tree in enumerate(members):
+                if self._trees[o * slots + s] is not tree:
+                    self._place(o * slots + s, tree, forest.discrete, model.n_inputs)
+        node_off, leaf_off, value_off, coef_off = np.cumsum(self._sizes, axis=1) - self._sizes
+        desc = model.description
+        params = {
+            "n_features": model.n_features,
+            "n_trees": n_trees,
+            "slots": slots,
+            "relative": float(model.relative),
+            "episodic": float(model.terminal_forest is not None),
+            "m": float(forests[0].m),
+            "min_prob": model.min_prob,
+            "width": int(self._widths.max()),
+            "n_inputs": model.n_inputs,
+            "min_reward": desc.min_reward,
+            "max_reward": desc.max_reward,
+            "history": model.history,
+            "num_actions": model.num_actions,
+        }
+        ints = _assemble(
+            [*self._ints, [3 * node_off], [leaf_off], [value_off], [coef_off],
+             [np.array([int(f.discrete) for f in forests])]],
+            np.int64,
+        )
+        floats = _assemble(
+            [*self._floats,
+             [np.concatenate([f.weights() for f in forests])],
+             [np.array([f.merge_threshold for f in forests])],
+             [np.array([f.output_range for f in forests])],
+             [np.array([params[k] for k in PARAMS], dtype=np.float64)],
+             [desc.min_state, desc.max_state]],
+            np.float64,
+        )
+        return PackedModel(ints, floats, generation, unpack(ints, floats))
+
+
+def _assemble(fields: list[list[np.ndarray]], dtype: type) -> np.ndarray:
+    """Return the offsets of the fields, then every field's pieces, in one array."""
+    sizes = [sum(p.size for p in pieces) for pieces in fields]
+    offsets = np.cumsum([0, *sizes]) + len(fields) + 1
+    return np.concatenate([offsets, *(p for pieces in fields for p in pieces)], dtype=dtype)
+
+
+def pack(model, generation: int = 0) -> PackedModel:  # noqa: ANN001 (FactoredModel)
+    """Return the packed arrays of ``model``'s forests (see :class:`Packer`)."""
+    return Packer().pack(model, generation)
+
+
+# --- compiled code -------------------------------------------------------------------------
+
+
+@numba.njit(nogil=True, cache=True)
+def unpack(ints, floats):  # pragma: no cover (compiled)
+    """Return the :class:`Packed` views of a :class:`PackedModel`'s two arrays."""
+    p = floats[int(floats[7]) : int(floats[8])]
+    n_in = int(p[8])
+    slots = int(p[2])
+    n_out = ints[8] - ints[7]
+    nodes = ints[ints[0] : ints[1]]
+    return Packed(
+        nodes, nodes.view(np.float64), ints[ints[1] : ints[2]], ints[ints[2] : ints[3]],
+        ints[ints[3] : ints[4]], ints[ints[4] : ints[5]], ints[ints[5] : ints[6]],
+        ints[ints[6] : ints[7]], ints[ints[7] : ints[8]],
+        floats[int(floats[0]) : int(floats[1])], floats[int(floats[1]) : int(floats[2])],
+        floats[int(floats[2]) : int(floats[3])],
+        floats[int(floats[3]) : int(floats[4])].reshape((-1, n_in + 1)),
+        floats[int(floats[4]) : int(floats[5])].reshape((n_out, slots)),
+        floats[int(floats[5]) : int(floats[6])], floats[int(floats[6]) : int(floats[7])],
+        floats[int(floats[8]) : int(floats[9])],
+        int(p[0]), int(p[1]), slots, p[3] > 0, p[4] > 0, p[5], p[6], int(p[7]), n_in, p[9],
+        p[10], int(p[11]), int(p[12]),
     )
 
 
 @numba.njit(nogil=True, cache=True)
-def _leaf_of(p_feature, p_threshold, p_equal, p_left, p_right, p_leaf, node_off, leaf_off, t, x):
-    base = node_off[t]
-    node = 0
-    while p_feature[base + node] >= 0:
-        i = base + node
-        value = x[p_feature[i]]
-        goes_left = value == p_threshold[i] if p_equal[i] else value <= p_threshold[i]
-        node = p_left[i] if goes_left else p_right[i]
-    return leaf_off[t] + p_leaf[base + node]
+def _scratch_for(V, rows):  # noqa: N803  # pragma: no cover (compiled)
+    """Return a scratch for ``V`` holding ``rows`` next-state branches (more are allocated)."""
+    n_out = V.weights.shape[0]
+    cap = V.width * V.slots
+    return QueryScratch(
+        np.empty((V.slots, V.width)), np.empty((V.slots, V.width)),
+        np.empty(V.slots, dtype=np.int64), np.empty((n_out, cap)), np.empty((n_out, cap)),
+        np.empty(n_out, dtype=np.int64), np.empty(n_out), np.empty(cap), np.empty(cap),
+        np.empty((2, rows, V.n_features)), np.empty((2, rows)),
+    )
+
+
+#: Branches of the scratch a single query allocates for itself.
+_CALL_ROWS = 16
 
 
 @numba.njit(nogil=True, cache=True)
-def query_packed(P, x):  # noqa: N803
-    """Return ``(next_states, probs, reward, terminal, confidence)`` for inputs ``x``.
+def new_scratch(P):  # noqa: N803  # pragma: no cover (compiled)
+    """Return a :class:`QueryScratch` for queries of ``P`` (and of models of its shape).
 
-    ``P`` is a :class:`PackedModel` of a model with at least one reward example.
+    It holds as many next-state branches as ``min_prob`` lets survive (at most 4096).
     """
-    ints, fl = P.ints, P.floats
-    feature = ints[ints[0] : ints[1]]
-    equal = ints[ints[1] : ints[2]]
-    left = ints[ints[2] : ints[3]]
-    right = ints[ints[3] : ints[4]]
-    leaf = ints[ints[4] : ints[5]]
-    node_off = ints[ints[5] : ints[6]]
-    leaf_off = ints[ints[6] : ints[7]]
-    start = ints[ints[7] : ints[8]]
-    discrete = ints[ints[8] : ints[9]]
-    fo = np.empty(11, dtype=np.int64)
-    for k in range(11):
-        fo[k] = int(fl[k])
-    threshold = fl[fo[0] : fo[1]]
-    leaf_n = fl[fo[1] : fo[2]]
-    values = fl[fo[2] : fo[3]]
-    counts = fl[fo[3] : fo[4]]
-    params = fl[fo[8] : fo[9]]
-    bounds = fl[fo[9] : fo[10]]
-    n_in = int(params[8])
-    slots = int(params[2])
-    coef = fl[fo[4] : fo[5]].reshape((leaf_n.size, n_in + 1))
-    weights = fl[fo[5] : fo[6]].reshape((discrete.size, slots))
-    threshold_out = fl[fo[6] : fo[7]]
-    out_range = fl[fo[7] : fo[8]]
-    n_features = int(params[0])
-    n_trees = int(params[1])
-    relative = params[3] > 0
-    episodic = params[4] > 0
-    m = params[5]
-    min_prob = params[6]
-    n_out = weights.shape[0]
-    width = int(params[7])
-    cap = width * slots
-    out_v = np.zeros((n_out, cap))
-    out_p = np.zeros((n_out, cap))
-    out_len = np.zeros(n_out, dtype=np.int64)
-    conf = np.zeros(n_out)
-    tv = np.zeros((slots, width))
-    tp = np.zeros((slots, width))
-    tl = np.zeros(slots, dtype=np.int64)
-    for o in range(n_out):
+    V = unpack(P.ints, P.floats)  # noqa: N806
+    rows = _MAX_ROWS if V.min_prob * (_MAX_ROWS - 1) <= 1.0 else int(1.0 / V.min_prob) + 1
+    return _scratch_for(V, rows)
+
+
+@numba.njit(nogil=True, cache=True)
+def scratch_fits(S, P):  # noqa: N803  # pragma: no cover (compiled)
+    """Return True if the scratch ``S`` can serve queries of ``P`` without allocating."""
+    return _fits(S, unpack(P.ints, P.floats))
+
+
+@numba.njit(nogil=True, cache=True)
+def _fits(S, V):  # noqa: N803  # pragma: no cover (compiled)
+    return (
+        S.tree_v.shape[0] == V.slots
+        and S.tree_v.shape[1] >= V.width
+        and S.out_v.shape[0] == V.weights.shape[0]
+        and S.out_v.shape[1] >= V.width * V.slots
+        and S.states.shape[2] == V.n_features
+    )
+
+
+@numba.njit(nogil=True, cache=True, inline="always")
+def _leaf_of(nodes, node_values, base, x):  # pragma: no cover (compiled)
+    """Return the leaf that ``x`` reaches (numbered within its tree) in the tree whose
+    node records start at ``base`` (see :class:`Packed`)."""
+    i = base
+    while True:
+        test = nodes[i]
+        if test < 0:
+            return nodes[i + 2]
+        value = x[test >> 1]
+        goes_left = value == node_values[i + 1] if test & 1 else value <= node_values[i + 1]
+        i = base + 3 * (nodes[i + 2] + (0 if goes_left else 1))
+
+
+@numba.njit(nogil=True, cache=True, inline="always")
+def _query(V, S, x):  # noqa: N803, C901  # pragma: no cover (compiled)
+    """:func:`query_packed` on decoded views and a scratch that fits them."""
+    # Every array once into a local: reading one out of a tuple inside the loops costs
+    # reference counting at every access.
+    nodes, node_values = V.nodes, V.node_values
+    node_off, leaf_off, value_off, coef_off = V.node_off, V.leaf_off, V.value_off, V.coef_off
+    v_lo, v_hi, values, probs, coef, leaf_n = V.v_lo, V.v_hi, V.values, V.probs, V.coef, V.leaf_n
+    discrete, weights, threshold_out, out_range = (
+        V.discrete, V.weights, V.threshold_out, V.out_range
+    )
+    tree_v, tree_p, tree_len = S.tree_v, S.tree_p, S.tree_len
+    out_v, out_p, out_len, conf = S.out_v, S.out_p, S.out_len, S.conf
+    n_features, n_trees, slots, n_in = V.n_features, V.n_trees, V.slots, V.n_inputs
+    for o in range(weights.shape[0]):
+        # every tree's distribution at x, then their combination and confidence
         disc = discrete[o] == 1
-        for t in range(slots):
-            g = _leaf_of(feature, threshold, equal, left, right, leaf,
-                         node_off, leaf_off, o * slots + t, x)
-            tl[t] = 0
+        w = weights[o]
+        for s in range(slots):
+            tree_len[s] = 0
+            if s == n_trees and w[s] == 0.0:
+                continue  # the full-data slot, unused outside SEPARATE
+            t = o * slots + s
+            j = _leaf_of(nodes, node_values, node_off[t], x)
+            g = leaf_off[t] + j
             if disc:
-                total = 0.0
-                for j in range(start[g], start[g + 1]):
-                    total += counts[j]
-                if total > 0:
-                    for j in range(start[g], start[g + 1]):
-                        tv[t, tl[t]] = values[j]
-                        tp[t, tl[t]] = counts[j] / total
-                        tl[t] += 1
+                lo = value_off[t] + v_lo[g]
+                n = v_hi[g] - v_lo[g]
+                for i in range(n):
+                    tree_v[s, i] = values[lo + i]
+                    tree_p[s, i] = probs[lo + i]
+                tree_len[s] = n
             elif leaf_n[g] > 0:
-                value = coef[g, n_in]
-                for j in range(n_in):
-                    value += coef[g, j] * x[j]
-                tv[t, 0] = value
-                tp[t, 0] = 1.0
-                tl[t] = 1
-        # combined distribution: weighted sum, outcomes within the threshold merge
-        k = 0
-        for t in range(slots):
-            w = weights[o, t]
-            if w == 0.0:
-                continue
-            for j in range(tl[t]):
-                if tp[t, j] <= 0:
-                    continue
-                merged = False
-                for q in range(k):
-                    if out_v[o, q] == tv[t, j] or abs(out_v[o, q] - tv[t, j]) < threshold_out[o]:
-                        out_p[o, q] += tp[t, j] * w
-                        merged = True
-                        break
-                if not merged:
-                    out_v[o, k] = tv[t, j]
-                    out_p[o, k] = tp[t, j] * w
-                    k += 1
-        if k > 0:
-            s = 0.0
-            for q in range(k):
-                s += out_p[o, q]
-            for q in range(k):
-                out_p[o, q] /= s
-        out_len[o] = k
-        # confidence from the forest trees (not the full-data tree)
-        if n_trees == 1:
-            g = _leaf_of(feature, threshold, equal, left, right, leaf,
-                         node_off, leaf_off, o * slots, x)
-            conf[o] = min(1.0, leaf_n[g] / (2.0 * m)) if tl[0] > 0 else 0.0
-        elif disc:
-            kl = 0.0
-            for a in range(n_trees):
-                for b in range(n_trees):
-                    if a == b:
-                        continue
-                    for j in range(tl[a]):
-                        if tp[a, j] <= 0:
-                            continue
-                        q = 0.0
-                        found = False
-                        for jj in range(tl[b]):
-                            if tv[b, jj] == tv[a, j]:
-                                q += tp[b, jj]
-                                found = True
-                        if not found or q < _KL_FLOOR:
-                            q = _KL_FLOOR
-                        kl += tp[a, j] * np.log(tp[a, j] / q)
-            c = 1.0 - kl / (n_trees * (n_trees - 1)) / _KL_SCALE
-            conf[o] = min(1.0, max(0.0, c))
-        else:
-            mean = 0.0
-            means = np.zeros(n_trees)
-            for a in range(n_trees):
-                for j in range(tl[a]):
-                    means[a] += tv[a, j] * tp[a, j]
-                mean += means[a]
-            mean /= n_trees
-            var = 0.0
-            for a in range(n_trees):
-                var += (means[a] - mean) ** 2
-            sd = np.sqrt(var / (n_trees - 1))
-            conf[o] = min(1.0, max(0.0, 1.0 - sd / out_range[o]))
+                row = coef_off[t] + j
+                value = coef[row, n_in]
+                for i in range(n_in):
+                    value += coef[row, i] * x[i]
+                tree_v[s, 0] = value
+                tree_p[s, 0] = 1.0
+                tree_len[s] = 1
+            if n_trees == 1 and s == 0:
+                conf[o] = min(1.0, leaf_n[g] / (2.0 * V.m)) if tree_len[0] > 0 else 0.0
+        out_len[o] = combine(tree_v, tree_p, tree_len, w, threshold_out[o], out_v[o], out_p[o])
+        if n_trees > 1:
+            if disc:
+                conf[o] = discrete_confidence(tree_v, tree_p, tree_len, n_trees)
+            else:
+                conf[o] = continuous_confidence(tree_v, tree_p, tree_len, n_trees, out_range[o])
     reward = 0.0
     for q in range(out_len[n_features]):
         reward += out_v[n_features, q] * out_p[n_features, q]
     # a linear leaf can extrapolate past what the domain can pay: keep to its range
-    reward = min(max(reward, params[9]), params[10])
+    reward = min(max(reward, V.min_reward), V.max_reward)
     terminal = 0.0
     confidence = conf[n_features]
-    if episodic:
+    if V.episodic:
         for q in range(out_len[n_features + 1]):
             terminal += min(1.0, max(0.0, out_v[n_features + 1, q])) * out_p[n_features + 1, q]
         confidence += conf[n_features + 1]
     else:
         confidence += 1.0
-    if out_len[0] == 0:
+    if out_len[0] == 0:  # no feature example yet (only terminal transitions)
         states = np.empty((1, n_features))
         states[0, :] = x[:n_features]
-        probs = np.ones(1)
+        next_probs = np.ones(1)
     else:
         for i in range(n_features):
             confidence += conf[i]
-        states = np.zeros((1, n_features))
-        probs = np.ones(1)
-        fv = np.empty(out_v.shape[1])
-        fp = np.empty(out_v.shape[1])
-        for i in range(n_features):
-            # the feature's next values, kept within its range (a tree's change can point
-            # past a wall or a bound), equal values merged
-            k = 0
-            for c in range(out_len[i]):
-                value = out_v[i, c] + (x[i] if relative else 0.0)
-                value = min(max(value, bounds[i]), bounds[n_features + i])
-                merged = False
-                for q in range(k):
-                    if fv[q] == value:
-                        fp[q] += out_p[i, c]
-                        merged = True
-                        break
-                if not merged:
-                    fv[k], fp[k] = value, out_p[i, c]
-                    k += 1
-            n_cur = probs.size
-            best = 0.0
-            kept = 0
-            for r in range(n_cur):
-                for c in range(k):
-                    joint = probs[r] * fp[c]
-                    best = max(best, joint)
-                    if joint >= min_prob:
-                        kept += 1
-            new_states = np.empty((max(kept, 1), n_features))
-            new_probs = np.empty(max(kept, 1))
-            idx = 0
-            for r in range(n_cur):
-                for c in range(k):
-                    joint = probs[r] * fp[c]
-                    if joint >= min_prob or (kept == 0 and joint == best):
-                        if idx < new_probs.size:
-                            new_states[idx, :] = states[r, :]
-                            new_states[idx, i] = fv[c]
-                            new_probs[idx] = joint
-                            idx += 1
-            states = new_states[:idx]
-            probs = new_probs[:idx]
-        total = probs.sum()
-        probs = probs / total
+        states, next_probs = _next_states(V, S, x)
     confidence = min(1.0, max(0.0, confidence / (n_features + 2)))
-    return states, probs, reward, terminal, confidence
+    return states, next_probs, reward, terminal, confidence
+
+
+@numba.njit(nogil=True, cache=True, inline="always")
+def _next_states(V, S, x):  # noqa: N803  # pragma: no cover (compiled)
+    """Return the product of the features' next-value distributions as new arrays.
+
+    Branches less likely than ``min_prob`` are dropped as the product is built, feature by
+    feature (the single most likely one is kept when every branch is below); survivors are
+    renormalised. Each feature's next values are first kept within its range, equal values
+    merged.
+    """
+    n_features = V.n_features
+    relative, bounds, min_prob = V.relative, V.bounds, V.min_prob
+    out_v, out_p, out_len = S.out_v, S.out_p, S.out_len
+    states = S.states
+    probs = S.probs
+    cur = 0
+    n_cur = 1
+    states[0, 0, :] = 0.0
+    probs[0, 0] = 1.0
+    fv, fp = S.feat_v, S.feat_p
+    for i in range(n_features):
+        k = 0
+        for c in range(out_len[i]):
+            value = out_v[i, c] + (x[i] if relative else 0.0)
+            value = min(max(value, bounds[i]), bounds[n_features + i])
+            merged = False
+            for q in range(k):
+                if fv[q] == value:
+                    fp[q] += out_p[i, c]
+                    merged = True
+                    break
+            if not merged:
+                fv[k], fp[k] = value, out_p[i, c]
+                k += 1
+        best = 0.0
+        kept = 0
+        for r in range(n_cur):
+            for c in range(k):
+                joint = probs[cur, r] * fp[c]
+                best = max(best, joint)
+                if joint >= min_prob:
+                    kept += 1
+        if k == 1 and kept == n_cur:  # one next value, every branch stays: in place
+            for r in range(n_cur):
+                states[cur, r, i] = fv[0]
+                probs[cur, r] = probs[cur, r] * fp[0]
+            continue
+        size = max(kept, 1)
+        if size > states.shape[1]:  # more branches than the scratch holds
+            grown_s = np.empty((2, size, n_features))
+            grown_p = np.empty((2, size))
+            grown_s[cur, :n_cur] = states[cur, :n_cur]
+            grown_p[cur, :n_cur] = probs[cur, :n_cur]
+            states, probs = grown_s, grown_p
+        nxt = 1 - cur
+        idx = 0
+        for r in range(n_cur):
+            for c in range(k):
+                joint = probs[cur, r] * fp[c]
+                if (joint >= min_prob or (kept == 0 and joint == best)) and idx < size:
+                    states[nxt, idx, :] = states[cur, r, :]
+                    states[nxt, idx, i] = fv[c]
+                    probs[nxt, idx] = joint
+                    idx += 1
+        cur = nxt
+        n_cur = idx
+    total = 0.0
+    for r in range(n_cur):
+        total += probs[cur, r]
+    out_p = np.empty(n_cur)
+    for r in range(n_cur):
+        out_p[r] = probs[cur, r] / total
+    return states[cur, :n_cur].copy(), out_p
+
+
+@numba.njit(nogil=True, cache=True)
+def query_packed(P, x, scratch=None):  # noqa: N803  # pragma: no cover (compiled)
+    """Return ``(next_states, probs, reward, terminal, confidence)`` for inputs ``x``.
+
+    ``P`` is a :class:`PackedModel` of a model with at least one reward example.
+    ``scratch`` (from :func:`new_scratch`) saves allocating the work space on every call;
+    one scratch serves one caller at a time, and one that no longer fits the model (a
+    later pack with more outcomes per leaf) is replaced by a fresh one for the call. The
+    returned arrays are new.
+    """
+    if P.views is None:
+        V = unpack(P.ints, P.floats)  # noqa: N806
+    else:
+        V = P.views  # noqa: N806
+    if scratch is None:
+        work = _scratch_for(V, _CALL_ROWS)
+    elif _fits(scratch, V):
+        work = scratch
+    else:
+        work = _scratch_for(V, _CALL_ROWS)
+    return _query(V, work, x)
+
+
+@numba.njit(nogil=True, cache=True)
+def query_state(ints, floats, state, action, history, scratch):  # pragma: no cover (compiled)
+    """Build the inputs of ``(state, history, action)`` and answer as :func:`query_packed`.
+
+    ``ints`` and ``floats`` are a :class:`PackedModel`'s arrays (crossing from Python one by
+    one is cheaper than as a tuple); ``history`` holds up to k past actions, oldest first.
+    Returns ``(status, next_states, probs, reward, terminal, confidence)``; status 1 means
+    the state is not finite, 2 that a history action is out of range (the other values are
+    then placeholders).
+    """
+    V = unpack(ints, floats)  # noqa: N806
+    n, n_actions = V.n_features, V.num_actions
+    x = np.zeros(V.n_inputs)
+    for i in range(n):
+        if not np.isfinite(state[i]):
+            return 1, np.empty((0, n)), np.empty(0), 0.0, 0.0, 0.0
+        x[i] = state[i]
+    offset = n + (V.history - history.size) * n_actions
+    for past in history:
+        if not 0 <= past < n_actions:
+            return 2, np.empty((0, n)), np.empty(0), 0.0, 0.0, 0.0
+        x[offset + past] = 1.0
+        offset += n_actions
+    x[n + V.history * n_actions + action] = 1.0
+    work = scratch if _fits(scratch, V) else _scratch_for(V, _CALL_ROWS)
+    states, probs, reward, terminal, confidence = _query(V, work, x)
+    return 0, states, probs, reward, terminal, confidence

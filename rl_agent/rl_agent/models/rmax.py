@@ -11,7 +11,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from rl_agent.models.model import Model, Prediction, unknown_prediction
+from rl_agent.models.model import Change, Model, Prediction, unknown_prediction
 from rl_common import Experience
 from rl_common.experience import as_state
 from rl_common.interfaces import check_action
@@ -79,8 +79,13 @@ class RMaxModel(Model):
         counts = self._counts.get(key)
         return 0 if counts is None else counts.visits
 
-    def update(self, experiences: Sequence[Experience]) -> bool:
-        """Count ``experiences``; return True unless all of them were of known pairs.
+    def update(self, experiences: Sequence[Experience]) -> Change:
+        """Count ``experiences``; return what changed in the predictions.
+
+        Returns:
+            ``Change.ALL`` if a pair became known; else ``Change.CONFIDENCE`` if an unknown
+            pair was visited (its confidence is visits / 2M); ``Change.NONE`` if every
+            experience was of a known (frozen) pair.
 
         Raises:
             ValueError: if a state has the wrong length or an action is out of range (then
@@ -89,7 +94,7 @@ class RMaxModel(Model):
         checked = [
             (self._key(e.state), check_action(e.action, self.num_actions), e) for e in experiences
         ]
-        changed = False
+        changed = Change.NONE
         for key_state, action, e in checked:
             key = (key_state, action)
             if key in self._known:
@@ -104,7 +109,9 @@ class RMaxModel(Model):
                 counts.next_counts[nxt] = counts.next_counts.get(nxt, 0) + 1
             if counts.visits >= self.m:
                 self._known[key] = self._build(key_state, counts)
-            changed = True
+                changed |= Change.ALL
+            else:
+                changed |= Change.CONFIDENCE
         return changed
 
     def query(self, state: np.ndarray, action: int) -> Prediction:
