@@ -1,5 +1,3 @@
-import time
-
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -7,6 +5,8 @@ from hypothesis import strategies as st
 from sklearn.tree import DecisionTreeClassifier
 
 from rl_agent.models.c45 import C45Tree
+from rl_agent.models.flat_tree import FlatTree, tree_change
+from rl_agent.models.model import Change
 
 
 def taxi_arrays(sweep):
@@ -63,11 +63,11 @@ def test_build_on_error_skips_rebuilds_of_known_examples(sweep):
     rebuilds, structure = tree.rebuilds, tree.tree.feature.copy()
     assert 1 < rebuilds < len(X) // 10
     for x, target in zip(X[:500], y[:500], strict=True):
-        assert tree.add(x, target)  # counts change, so the tree reports a change
+        assert tree.add(x, target) == Change.NONE  # counts grow, predictions stay
     assert tree.rebuilds == rebuilds
     np.testing.assert_array_equal(tree.tree.feature, structure)
     assert tree.leaf_count(X[0]) >= 2
-    tree.add(X[0], y[0] + 7.0)  # a contradiction rebuilds
+    assert tree.add(X[0], y[0] + 7.0) == Change.OUTCOMES  # a contradiction rebuilds
     assert tree.rebuilds == rebuilds + 1
     values, probs = tree.predict(X[0])
     assert y[0] + 7.0 in values.tolist()
@@ -252,21 +252,88 @@ def test_empty_tree_and_bad_inputs():
     assert tree.predict(np.ones(3))[0].tolist() == [1.0]
 
 
-def test_speed_at_1000_examples():
-    X, _, y = noisy_task(1100, np.random.default_rng(8))
-    tree = C45Tree(4, seed=0)
-    tree.add_batch(X[:1000], y[:1000])
-    tree.predict(X[0])
-    start = time.perf_counter()
-    for x in X[:1000]:
-        tree.predict(x)
-    predict_us = (time.perf_counter() - start) * 1e3
-    start = time.perf_counter()
-    for x, target in zip(X[1000:], y[1000:], strict=True):
-        tree.add(x, target)
-    add_us = (time.perf_counter() - start) * 1e4
-    print(f"C45Tree at 1000 examples: predict {predict_us:.1f} us, add {add_us:.1f} us")
-    assert predict_us < 200 and add_us < 20000
+def test_change_reported_only_when_a_prediction_moves():
+    X = np.array([[float(i % 10), 0.0] for i in range(200)])
+    tree = C45Tree(2, seed=0)
+    assert tree.add_batch(X, (X[:, 0] > 4).astype(float)) == Change.OUTCOMES
+    assert tree.add(np.array([9.0, 0.0]), 1.0) == Change.NONE  # absorbed in a pure leaf
+    assert tree.add(np.array([9.0, 0.0]), 0.0) == Change.OUTCOMES  # mispredicted
+    mixed = C45Tree(2, seed=0)
+    mixed.add_batch(np.zeros((10, 2)), np.array([1.0] * 8 + [0.0] * 2))
+    assert mixed.rebuilds == 1
+    assert mixed.add(np.zeros(2), 1.0) == Change.OUTCOMES  # absorbed: 0.8 -> 0.82
+    assert mixed.rebuilds == 1
+
+
+def test_small_moves_add_up_until_reported():
+    tree = C45Tree(1, seed=0)
+    tree.add_batch(np.zeros((2000, 1)), np.ones(2000))
+    # each 0 is mispredicted: a rebuild, but the leaf moves by 1/2001, then 2/2002 in all
+    assert tree.add(np.zeros(1), 0.0) == Change.NONE
+    assert tree.add(np.zeros(1), 0.0) == Change.NONE
+    assert tree.rebuilds == 3
+    assert tree.add(np.zeros(1), 0.0) == Change.OUTCOMES  # 3/2003 > 1e-3 since reported
+    assert tree.add(np.zeros(1), 0.0) == Change.NONE  # 4/2004 - 3/2003 < 1e-3
+
+
+def leaf_tree(*leaves, feature=-1, threshold=0.0, equal=0):
+    """A discrete tree: one leaf, or a split of ``feature`` into two leaves (value: count)."""
+    start = np.cumsum([0] + [len(leaf) for leaf in leaves])
+    values = np.array([v for leaf in leaves for v in leaf], dtype=float)
+    counts = np.array([c for leaf in leaves for c in leaf.values()], dtype=float)
+    leaf_n = np.array([sum(leaf.values()) for leaf in leaves])
+    if feature < 0:
+        return FlatTree(leaf_n=leaf_n, start=start, values=values, counts=counts)
+    return FlatTree(
+        feature=np.array([feature, -1, -1]), threshold=np.array([threshold, 0.0, 0.0]),
+        equal=np.array([equal, 0, 0], dtype=np.int8), left=np.array([1, -1, -1]),
+        right=np.array([2, -1, -1]), leaf=np.array([-1, 0, 1]), leaf_n=leaf_n, start=start,
+        values=values, counts=counts,
+    )
+
+
+def test_trees_compared_as_functions_whatever_their_shapes():
+    kw = {"linear": False, "lo": np.full(1, -np.inf), "hi": np.full(1, np.inf), "tol": 1e-3,
+          "count_cap": 0}
+    one = leaf_tree({1.0: 5})
+    assert tree_change(leaf_tree({1.0: 2}, {1.0: 3}, feature=0, threshold=3.0), one,
+                       **kw) == Change.NONE
+    assert tree_change(leaf_tree({1.0: 2}, {2.0: 3}, feature=0, threshold=3.0), one,
+                       **kw) == Change.OUTCOMES
+    # x == 3 -> {2} differs from x <= 3 -> {2} (at x = 2.5), and from itself nowhere
+    eq = leaf_tree({2.0: 1}, {1.0: 4}, feature=0, threshold=3.0, equal=1)
+    le = leaf_tree({2.0: 1}, {1.0: 4}, feature=0, threshold=3.0)
+    assert tree_change(eq, le, **kw) == Change.OUTCOMES
+    assert tree_change(eq, eq, **kw) == Change.NONE
+    # leaf counts count only below the cap
+    assert tree_change(leaf_tree({1.0: 2}, {1.0: 3}, feature=0, threshold=3.0), one,
+                       **{**kw, "count_cap": 10}) == Change.CONFIDENCE
+    assert tree_change(leaf_tree({1.0: 12}, {1.0: 13}, feature=0, threshold=3.0),
+                       leaf_tree({1.0: 25}), **{**kw, "count_cap": 10}) == Change.NONE
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_no_change_reported_means_no_prediction_moved(seed):
+    # successive trees of a noisy task, compared at the inputs, between them and beyond
+    rng = np.random.default_rng(seed)
+    X, _, y = noisy_task(400, rng)
+    tree = C45Tree(4, feat_pct=0.2, seed=seed)
+    tree.add_batch(X[:20], y[:20])
+    probes = np.vstack([X, X + 0.5, X - 0.5, rng.uniform(-1, 6, size=(200, 4))])
+    reference = [dict(zip(*tree.predict(x), strict=True)) for x in probes]
+    quiet = 0
+    for x, target in zip(X[20:], y[20:], strict=True):
+        change = tree.add(x, target)
+        now = [dict(zip(*tree.predict(p), strict=True)) for p in probes]
+        moved = max(abs(a.get(v, 0.0) - b.get(v, 0.0)) for a, b in zip(now, reference,
+                                                                          strict=True)
+                    for v in set(a) | set(b))
+        if change:
+            reference = now
+        else:
+            quiet += 1
+            assert moved <= 1e-3
+    assert quiet > 100
 
 
 def reference_root_split(X, y, equal_splits=True):

@@ -4,7 +4,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from rl_agent.models.exploration import MODES, ExplorationModel
-from rl_agent.models.model import Model, Prediction
+from rl_agent.models.model import Change, Model, Prediction
 from rl_agent.models.rmax import RMaxModel
 from rl_common import Experience
 
@@ -29,7 +29,7 @@ class FixedModel(Model):
     """Predicts the same known outcome, with confidence 0.8, everywhere."""
 
     def update(self, experiences):
-        return False
+        return Change.NONE
 
     def query(self, state, action):
         return Prediction(np.array([state]), np.ones(1), 2.0, 0.25, 0.8, True)
@@ -102,6 +102,21 @@ def test_variance_novelty_bonus():
     model.update([exp(A, 0, 1.0)])
     known = model.query(A, 0)
     assert known.known and known.reward == pytest.approx(1.0 + 3.0 * 0.5)
+
+
+def test_changes_of_predictions_and_bonuses():
+    unknown = wrap("unknown", m=2, qmax=50.0)
+    assert unknown.update([exp(A, 0)]) == Change.CONFIDENCE  # still unknown: reward qmax
+    assert unknown.update([exp(A, 0)]) == Change.ALL  # known now
+    variance = wrap("variancenovelty", m=3, v=3.0)
+    variance.update([exp(A, 0)])
+    assert variance.update([exp(A, 0)]) == Change.ALL  # the confidence moves the v bonus
+    actions = wrap("unvisitedactions", m=3, n=0.5)
+    assert actions.update([exp(A, 0)]) == Change.ALL  # a newly visited pair: bonus gone
+    assert actions.update([exp(A, 0)]) == Change.CONFIDENCE  # visited: only the count
+    states = wrap("unvisitedstates", m=1, n=0.5)
+    states.update([exp(A, 0)])
+    assert states.update([exp(A, 0)]) == Change.NONE  # known, visited, frozen
 
 
 def test_bonus_added_once_and_inner_prediction_untouched():

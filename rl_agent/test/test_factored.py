@@ -4,6 +4,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from rl_agent.models.factored import FactoredModel
+from rl_agent.models.model import Change
+from rl_agent.models.packed import pack
 from rl_common import EnvDescription, Experience
 
 
@@ -114,6 +116,36 @@ def test_non_episodic_never_terminates():
     assert model.terminal_forest is None and model.query(np.array([2.0, 2.0]), 0).terminal == 0.0
 
 
+def test_generation_counts_reported_changes():
+    model = FactoredModel(DESC, n_trees=3, seed=0)
+    exps = line_experiences(300)
+    assert model.update(exps[:200]) == Change.ALL and model.generation == 1
+    assert model.packed.generation == 1
+    for e in exps[200:]:  # already predicted: absorbed into pure leaves
+        assert model.update([e]) == Change.NONE
+    assert model.generation == 1 and model.packed.generation == 1
+    s = np.array([4.0, 4.0])
+    assert model.update([Experience(s, 1, 0.0, s, False)]) & Change.OUTCOMES  # a surprise
+    assert model.generation == 2 and model.packed.generation == 2
+    assert model.query(s, 1).reward != -1.0
+
+
+@pytest.mark.parametrize("learner,combination", [("c45", "average"), ("m5", "weighted"),
+                                                 ("stump", "separate")])
+def test_repacking_only_replaced_trees_equals_a_fresh_pack(learner, combination):
+    model = FactoredModel(DESC, learner=learner, n_trees=3, combination=combination, seed=0)
+    for e in line_experiences(40):
+        model.update([e])
+        packed, fresh = model.packed, pack(model, model.generation)
+        assert np.array_equal(packed.ints, fresh.ints)
+        assert np.array_equal(packed.floats, fresh.floats, equal_nan=True)
+
+
+def test_min_prob_must_be_a_probability():
+    with pytest.raises(ValueError, match="min_prob"):
+        FactoredModel(DESC, min_prob=0.0)
+
+
 def test_copy_is_independent():
     model = FactoredModel(DESC, n_trees=3, seed=0)
     model.update(line_experiences(100))
@@ -130,10 +162,23 @@ def test_copy_is_independent():
     "state,action,match",
     [([1.0], 0, "2 finite numbers"), ([1.0, np.nan], 0, "finite"), ([1.0, 2.0], 2, "action 2")],
 )
-def test_bad_queries(state, action, match):
+@pytest.mark.parametrize("trained", [False, True])
+def test_bad_queries(state, action, match, trained):
     model = FactoredModel(DESC, seed=0)
+    if trained:  # (the compiled path checks the state itself)
+        model.update(line_experiences(20))
     with pytest.raises(ValueError, match=match):
         model.query(np.array(state), action)
+
+
+def test_bad_histories():
+    model = FactoredModel(DESC, history=2, seed=0)
+    model.update(line_experiences(20), [(0, 1)] * 20)
+    assert model.query(np.array([1.0, 2.0]), 0, [1, 0]).known
+    with pytest.raises(ValueError, match="history action 2 is out of range"):
+        model.query(np.array([1.0, 2.0]), 0, [2])
+    with pytest.raises(ValueError, match="k is 2"):
+        model.query(np.array([1.0, 2.0]), 0, [0, 0, 0])
 
 
 @pytest.fixture(scope="module")

@@ -2,19 +2,68 @@ import numpy as np
 import pytest
 
 from rl_agent.models.c45 import C45Tree
-from rl_agent.models.forest import Combination, Forest, mean_pairwise_kl, merge_distributions
+from rl_agent.models.flat_tree import FlatTree
+from rl_agent.models.forest import (
+    Combination,
+    Forest,
+    combine,
+    continuous_confidence,
+    discrete_confidence,
+)
 from rl_agent.models.learner import TreeLearner
 from rl_agent.models.m5 import M5Tree
+from rl_agent.models.model import Change
 
 
 class Constant(TreeLearner):
-    """Always predicts 0: the worst tree a forest can hold."""
+    """Always predicts 0 and never changes: the worst tree a forest can hold."""
+
+    value = 0.0
 
     def _learn(self, first):
         return False
 
     def predict(self, x):
-        return np.zeros(1), np.ones(1)
+        return np.array([self.value]), np.ones(1)
+
+
+class One(Constant):
+    """Always predicts 1."""
+
+    value = 1.0
+
+
+class Counter(TreeLearner):
+    """Predicts how many examples it saw: every example changes it (and it is never right)."""
+
+    def _learn(self, first):
+        n = float(self.n_examples)
+        self.tree = FlatTree(leaf_n=np.array([self.n_examples]), start=np.array([0, 1]),
+                             values=np.array([-n]), counts=np.ones(1))
+        return True
+
+    def predict(self, x):
+        return np.array([-float(self.n_examples)]), np.ones(1)
+
+
+def mixed(first, others, n_first=1):
+    """A tree factory: ``n_first`` trees of kind ``first``, then trees of kind ``others``."""
+    made = []
+
+    def make(n, rng):
+        made.append((first if len(made) < n_first else others)(n, seed=rng))
+        return made[-1]
+
+    return make
+
+
+def padded(parts):
+    """Distributions as the compiled helpers take them: values, probs, lengths."""
+    width = max(len(v) for v, _ in parts)
+    values, probs = np.zeros((len(parts), width)), np.zeros((len(parts), width))
+    for t, (v, p) in enumerate(parts):
+        values[t, : len(v)], probs[t, : len(p)] = v, p
+    return values, probs, np.array([len(v) for v, _ in parts])
 
 
 def c45(n, rng):
@@ -52,13 +101,8 @@ def test_average_learns_and_sums_to_one():
 
 
 def test_best_picks_the_most_accurate_tree():
-    made = []
-
-    def mixed(n, rng):
-        made.append(C45Tree(n, seed=rng) if not made else Constant(n, seed=rng))
-        return made[-1]
-
-    forest = Forest(mixed, 3, n_trees=4, combination="best", assign_prob=1.0, seed=3)
+    forest = Forest(mixed(C45Tree, Constant), 3, n_trees=4, combination="best",
+                    assign_prob=1.0, seed=3)
     X, y = threshold_task(200, 2)
     forest.add_batch(X, y)
     assert np.argmax(forest.accuracy) == 0 and forest.accuracy[0] > 0.9
@@ -67,14 +111,8 @@ def test_best_picks_the_most_accurate_tree():
 
 
 def test_weighted_follows_accuracy():
-    made = []
-
-    def mixed(n, rng):
-        made.append(C45Tree(n, seed=rng) if not made else Constant(n, seed=rng))
-        return made[-1]
-
-    forest = Forest(mixed, 3, n_trees=2, combination=Combination.WEIGHTED, assign_prob=1.0,
-                    seed=4)
+    forest = Forest(mixed(C45Tree, Constant), 3, n_trees=2, combination=Combination.WEIGHTED,
+                    assign_prob=1.0, seed=4)
     X, y = threshold_task(400, 3)
     forest.add_batch(X, y)
     acc = forest.accuracy
@@ -95,10 +133,15 @@ def test_separate_predicts_with_a_full_data_tree():
 
 
 def test_confidence_of_agreeing_and_disagreeing_trees():
-    same = [(np.array([0.0, 1.0]), np.array([0.5, 0.5]))] * 3
-    assert mean_pairwise_kl(same) == 0.0
-    apart = [(np.array([0.0]), np.ones(1)), (np.array([1.0]), np.ones(1))]
-    assert np.isclose(mean_pairwise_kl(apart), np.log(100.0))  # the 0.01 floor
+    same = padded([(np.array([0.0, 1.0]), np.array([0.5, 0.5]))] * 3)
+    assert discrete_confidence(*same, 3) == 1.0
+    apart = padded([(np.array([0.0]), np.ones(1)), (np.array([1.0]), np.ones(1))])
+    assert discrete_confidence(*apart, 2) == 0.0  # KL ln(100) at the 0.01 floor
+    half = padded([(np.array([0.0]), np.ones(1)), (np.array([0.0, 1.0]), np.array([0.5, 0.5]))])
+    kl = (np.log(1 / 0.5) + 0.5 * np.log(0.5 / 1.0) + 0.5 * np.log(0.5 / 0.01)) / 2
+    assert np.isclose(discrete_confidence(*half, 2), 1 - kl / np.log(100.0))
+    means = padded([(np.array([1.0]), np.ones(1)), (np.array([3.0]), np.ones(1))])
+    assert np.isclose(continuous_confidence(*means, 2, 10.0), 1 - np.std([1, 3], ddof=1) / 10)
     forest = Forest(lambda n, rng: M5Tree(n, output_range=10.0, seed=rng), 1, n_trees=5,
                     output_range=10.0, seed=6)
     X = np.linspace(0, 1, 40)[:, None]
@@ -107,11 +150,79 @@ def test_confidence_of_agreeing_and_disagreeing_trees():
 
 
 def test_merge_within_threshold():
-    values, probs = merge_distributions(
-        [(np.array([1.0, 2.0]), np.array([0.5, 0.5])), (np.array([1.00001]), np.ones(1))],
-        np.array([0.5, 0.5]), threshold=1e-3,
-    )
-    assert values.tolist() == [1.0, 2.0] and np.allclose(probs, [0.75, 0.25])
+    parts = padded([(np.array([1.0, 2.0]), np.array([0.5, 0.5])),
+                    (np.array([1.00001]), np.ones(1)), (np.array([7.0]), np.ones(1))])
+    out_v, out_p = np.zeros(6), np.zeros(6)
+    k = combine(*parts, np.array([0.5, 0.5, 0.0]), 1e-3, out_v, out_p)
+    assert out_v[:k].tolist() == [1.0, 2.0] and np.allclose(out_p[:k], [0.75, 0.25])
+
+
+def learnt(forest, n=400, seed=0):
+    X, y = threshold_task(n, seed)
+    forest.add_batch(X, y)
+    return forest
+
+
+# A correctly predicted example (x0 = 9 -> 1): every tree's leaf is pure and stays so.
+RIGHT = (np.array([[9.0, 3.0, 3.0]]), np.array([1.0]))
+# A mispredicted one: every tree rebuilds, and its predictions change.
+WRONG = (np.array([[9.0, 3.0, 3.0]]), np.array([0.0]))
+
+
+def test_average_changes_only_when_a_tree_does():
+    forest = learnt(Forest(c45, 3, n_trees=5, assign_prob=1.0, seed=9))
+    assert forest.add_batch(*RIGHT) == Change.NONE
+    assert forest.add_batch(*WRONG) == Change.ALL
+
+
+def test_best_changes_with_the_best_tree_only():
+    forest = learnt(Forest(mixed(C45Tree, Counter), 3, n_trees=3, combination="best",
+                           assign_prob=1.0, seed=10))
+    assert np.argmax(forest.accuracy) == 0
+    assert forest.add_batch(*RIGHT) == Change.CONFIDENCE  # the counters changed, not tree 0
+    assert forest.add_batch(*WRONG) == Change.ALL
+
+
+def test_best_changes_when_another_tree_becomes_the_best():
+    forest = Forest(mixed(Constant, One), 1, n_trees=2, combination="best", assign_prob=1.0,
+                    seed=11)
+    x = np.zeros((1, 1))
+    assert forest.add_batch(np.zeros((3, 1)), np.zeros(3)) == Change.OUTCOMES  # first best
+    for _ in range(3):  # tree 1 catches up; a tie keeps tree 0; no tree ever changes
+        assert forest.add_batch(x, np.ones(1)) == Change.NONE
+    assert forest.add_batch(x, np.ones(1)) == Change.OUTCOMES
+    assert forest.predict(x[0])[0].tolist() == [1.0]
+
+
+def test_weighted_changes_with_weighted_trees_or_weights():
+    forest = learnt(Forest(mixed(C45Tree, Counter), 3, n_trees=2, combination="weighted",
+                           assign_prob=1.0, seed=12), n=3000)
+    assert forest.weights()[1] == 0.0  # the counter was never right
+    assert forest.add_batch(*RIGHT) == Change.CONFIDENCE  # weights moved < 1e-3, tree 0 same
+    assert forest.add_batch(*WRONG) == Change.ALL
+    few = learnt(Forest(mixed(C45Tree, Constant), 3, n_trees=2, combination="weighted",
+                        assign_prob=1.0, seed=13), n=20)
+    before = few.weights()
+    change = few.add_batch(np.array([[1.0, 0.0, 0.0]]), np.zeros(1))  # both right: w moves
+    assert np.abs(few.weights() - before).sum() > 1e-3 and change & Change.OUTCOMES
+
+
+def test_separate_changes_with_the_full_data_tree():
+    forest = learnt(Forest(mixed(Counter, C45Tree, n_first=2), 3, n_trees=2,
+                           combination="separate", assign_prob=1.0, seed=14))
+    assert isinstance(forest.full_tree, C45Tree)
+    assert forest.add_batch(*RIGHT) == Change.CONFIDENCE
+    assert forest.add_batch(*WRONG) == Change.ALL
+
+
+def test_one_tree_confidence_follows_small_leaf_counts():
+    forest = Forest(c45, 3, n_trees=1, m=5, seed=15)
+    X = np.array([[9.0, 0.0, 0.0]] * 3)
+    forest.add_batch(X, np.ones(3))
+    assert forest.add_batch(X[:1], np.ones(1)) == Change.CONFIDENCE  # leaf count 3 -> 4
+    forest.add_batch(np.repeat(X[:1], 10, axis=0), np.ones(10))
+    assert forest.confidence(X[0]) == 1.0
+    assert forest.add_batch(X[:1], np.ones(1)) == Change.NONE  # past 2m: no change
 
 
 def test_copy_is_independent():

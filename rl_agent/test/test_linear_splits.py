@@ -3,6 +3,7 @@ import pytest
 from sklearn.tree import DecisionTreeRegressor
 
 from rl_agent.models.linear_splits import LinearSplitsTree
+from rl_agent.models.model import Change
 
 
 def piecewise(n, seed, grid=False):
@@ -59,10 +60,10 @@ def test_noisy_targets_are_fitted():
 
 def test_rebuild_skipped_when_predicted_exactly():
     tree = LinearSplitsTree(2, seed=0)
-    assert tree.add([0.0, 0.0], 0.3) is True
-    assert tree.add_batch([[1.0, 0.5], [0.2, 0.9]], [0.3, 0.3]) is False
+    assert tree.add([0.0, 0.0], 0.3) == Change.OUTCOMES
+    assert tree.add_batch([[1.0, 0.5], [0.2, 0.9]], [0.3, 0.3]) == Change.NONE
     assert tree.rebuilds == 1
-    assert tree.add([2.0, 0.0], 1.0) is True
+    assert tree.add([2.0, 0.0], 1.0) == Change.OUTCOMES
     assert tree.rebuilds == 2 and tree.n_examples == 4
 
 

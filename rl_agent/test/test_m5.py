@@ -1,8 +1,13 @@
+from dataclasses import replace
+
 import numpy as np
 import pytest
 from sklearn.tree import DecisionTreeRegressor
 
+from rl_agent.models.flat_tree import FlatTree, tree_change
+from rl_agent.models.linear_splits import LinearSplitsTree
 from rl_agent.models.m5 import M5Tree, fit_linear
+from rl_agent.models.model import Change
 from rl_env.envs.carvelocity import CarVelocity
 
 
@@ -68,13 +73,47 @@ def test_car_velocity_change_is_learned():
 
 def test_rebuild_skipped_when_predicted_exactly():
     tree = M5Tree(2, seed=0)
-    assert tree.add([0.0, 0.0], 0.1) is True
-    assert tree.add([1.0, 0.5], 0.1) is False
-    assert tree.add_batch([[0.3, 0.3], [0.7, 0.1]], [0.1, 0.1]) is False
+    assert tree.add([0.0, 0.0], 0.1) == Change.OUTCOMES
+    assert tree.add([1.0, 0.5], 0.1) == Change.NONE
+    assert tree.add_batch([[0.3, 0.3], [0.7, 0.1]], [0.1, 0.1]) == Change.NONE
     assert tree.rebuilds == 1 and tree.n_examples == 4
-    assert tree.add([2.0, 0.0], 0.5) is True
+    assert tree.add([2.0, 0.0], 0.5) == Change.OUTCOMES
     assert tree.rebuilds == 2
     assert tree.predict(np.array([1.0, 0.5]))[0][0] != 0.5
+
+
+@pytest.mark.parametrize("make", [M5Tree, LinearSplitsTree])
+def test_rebuild_is_a_change_only_if_predictions_move(make):
+    X = np.linspace(0.0, 1.0, 50)[:, None]
+    tree = make(1, output_range=10.0, seed=0)  # tolerance 0.01
+    assert tree.add_batch(X, 2 * X[:, 0]) == Change.OUTCOMES
+    assert tree.add(np.array([0.5]), 1.0) == Change.NONE  # predicted exactly: kept
+    assert tree.add(np.array([0.5]), 1.0 + 1e-4) == Change.NONE  # rebuilt, moved ~2e-6
+    assert tree.rebuilds == 2
+    assert tree.add(np.array([0.5]), 1.0 + 1e-4) == Change.NONE
+    assert tree.add(np.array([0.5]), 3.0) == Change.OUTCOMES
+    # far bounds: the same small change of slope moves predictions at the box's corners
+    wide = make(1, output_range=10.0, input_bounds=(np.array([-1e5]), np.array([1e5])), seed=0)
+    wide.add_batch(X, 2 * X[:, 0])
+    assert wide.add(np.array([0.5]), 1.0 + 1e-4) == Change.NONE  # the slope stayed 2
+    assert wide.add(np.array([1.0]), 2.0 + 1e-3) == Change.OUTCOMES
+
+
+def test_linear_trees_compared_as_functions():
+    coef = np.array([[2.0, 0.5]])
+    one = FlatTree(leaf_n=np.array([4]), coef=coef)
+    split = FlatTree(
+        feature=np.array([0, -1, -1]), threshold=np.array([0.5, 0.0, 0.0]),
+        equal=np.zeros(3, dtype=np.int8), left=np.array([1, -1, -1]),
+        right=np.array([2, -1, -1]), leaf=np.array([-1, 0, 1]), leaf_n=np.array([2, 2]),
+        start=np.zeros(3, dtype=np.int64), coef=np.vstack([coef, coef]),
+    )
+    box = {"lo": np.zeros(1), "hi": np.ones(1), "linear": True, "count_cap": 0}
+    assert tree_change(split, one, tol=1e-3, **box) == Change.NONE
+    bent = replace(split, coef=np.array([[2.0, 0.5], [2.1, 0.45]]))  # 0.05 at x = 1
+    assert tree_change(bent, one, tol=0.04, **box) == Change.OUTCOMES
+    assert tree_change(bent, one, tol=0.06, **box) == Change.NONE
+    assert tree_change(bent, one, tol=0.04, **{**box, "hi": np.array([0.8])}) == Change.NONE
 
 
 @pytest.mark.parametrize("all_features", [True, False])

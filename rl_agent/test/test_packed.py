@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from rl_agent.models.factored import FactoredModel
-from rl_agent.models.packed import pack, query_packed
+from rl_agent.models.packed import PackedModel, new_scratch, pack, query_packed
 from rl_common import EnvDescription, Experience
 
 
@@ -126,3 +126,55 @@ def test_query_uses_the_latest_pack():
     model.query(s, 0)
     model.update([Experience(s, 0, 7.0, s, True)] * 20)
     assert model.query(s, 0).terminal > 0.5
+
+
+def walk3(n=400, seed=3):
+    """Three features, each moving by -1, 0 or +1 at random: up to 27 next states."""
+    desc = EnvDescription(2, [0.0] * 3, [9.0] * 3, 0.0, 1.0, False, True, "walk")
+    rng = np.random.default_rng(seed)
+    out = []
+    for _ in range(n):
+        s = rng.integers(1, 9, 3).astype(float)
+        out.append(Experience(s, int(rng.integers(2)), 0.0, s + rng.integers(-1, 2, 3), False))
+    return desc, out
+
+
+def same(a, b):
+    return all(np.array_equal(x, y) for x, y in zip(a[:2], b[:2], strict=True)) and a[2:] == b[2:]
+
+
+def test_many_branches_equal_reference():
+    desc, exps = walk3()
+    model = FactoredModel(desc, n_trees=5, min_prob=1e-6, seed=4)
+    model.update(exps)
+    packed = pack(model)
+    sizes = []
+    for s in [e.state for e in exps[:30]]:
+        x = model.inputs(s, 0)
+        got, want = query_packed(packed, x), reference(model, x)
+        sizes.append(len(got[1]))
+        assert np.allclose(got[0], want[0]) and np.allclose(got[1], want[1])
+    assert max(sizes) > 16  # more than a query's own work space holds at first
+
+
+def test_scratch_and_undecoded_packs_answer_the_same():
+    desc, exps = noisy_grid(True)
+    model = FactoredModel(desc, n_trees=5, seed=1)
+    model.update(exps)
+    packed = model.packed
+    bare = PackedModel(packed.ints, packed.floats)  # decoded at every query
+    tiny = FactoredModel(desc, n_trees=5, seed=1)
+    tiny.update(exps[:1])
+    too_small = new_scratch(tiny.packed)  # one outcome per leaf: does not fit
+    scratch = new_scratch(packed)
+    rng = np.random.default_rng(5)
+    for _ in range(50):
+        state, action = rng.integers(0, 10, 2).astype(float), int(rng.integers(3))
+        x = model.inputs(state, action)
+        want = query_packed(packed, x)
+        for got in (query_packed(bare, x), query_packed(packed, x, scratch),
+                    query_packed(packed, x, too_small)):
+            assert same(got, want)
+        public = model.query(state, action)
+        assert same((public.next_states, public.probs, public.reward, public.terminal,
+                     public.confidence), want)

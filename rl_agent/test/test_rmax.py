@@ -3,6 +3,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from rl_agent.models.model import Change
 from rl_agent.models.rmax import RMaxModel
 from rl_common import Experience
 
@@ -23,18 +24,18 @@ def test_unknown_before_data():
 
 def test_known_exactly_at_m_visits_then_frozen():
     model = RMaxModel(2, n_features=2, m=3)
-    for visit in range(1, 3):
-        assert model.update([exp(S0, 1, 1.0, S1)])
+    for visit in range(1, 3):  # only the confidence of the unknown pair moves
+        assert model.update([exp(S0, 1, 1.0, S1)]) == Change.CONFIDENCE
         pred = model.query(S0, 1)
         assert not pred.known and pred.reward == -0.001
         assert pred.confidence == pytest.approx(visit / 6)
         assert model.visits(S0, 1) == visit
-    assert model.update([exp(S0, 1, 4.0, S2)])
+    assert model.update([exp(S0, 1, 4.0, S2)]) == Change.ALL
     known = model.query(S0, 1)
     assert known.known and known.confidence == 0.5
     assert known.reward == pytest.approx(2.0)
     # frozen: more experience of the pair changes nothing and reports no change
-    assert not model.update([exp(S0, 1, 100.0, S0, True)] * 4)
+    assert model.update([exp(S0, 1, 100.0, S0, True)] * 4) == Change.NONE
     assert model.visits(S0, 1) == 3
     again = model.query(S0, 1)
     assert again.reward == known.reward and again.terminal == 0.0

@@ -1,6 +1,7 @@
 import numpy as np
 import pytest
 
+from rl_agent.models.model import Change
 from rl_agent.models.stump import Stump
 
 
@@ -45,12 +46,21 @@ def test_rebuilt_after_every_update():
     X = rng.integers(0, 5, size=(30, 2)).astype(float)
     stump = Stump(2, seed=0)
     for x in X:
-        assert stump.add(x, float(x[1] > 2))
+        stump.add(x, float(x[1] > 2))
     stump.add_batch(X[:5], (X[:5, 1] > 2).astype(float))
     assert stump.rebuilds == 31 and stump.n_examples == 35
     assert stump.tree.feature[0] == 1
     assert not stump.add_batch(np.zeros((0, 2)), np.zeros(0))
     assert stump.rebuilds == 31
+
+
+def test_change_reported_only_when_a_prediction_moves():
+    X = np.arange(10.0)[:, None]
+    stump = Stump(1, seed=0)
+    assert stump.add_batch(X, (X[:, 0] > 4).astype(float)) == Change.OUTCOMES
+    assert stump.add(np.array([9.0]), 1.0) == Change.NONE  # rebuilt: same split, pure sides
+    assert stump.add(np.array([9.0]), 0.0) == Change.OUTCOMES
+    assert stump.rebuilds == 3
 
 
 def test_constant_inputs_give_one_leaf():

@@ -4,7 +4,9 @@ A tree of ``n`` nodes is a set of parallel arrays. Node ``i`` is a leaf when
 ``feature[i] == -1``; then ``leaf[i]`` indexes the leaf payload. Otherwise it tests input
 ``feature[i]`` against ``threshold[i]``: ``x <= threshold`` when ``equal[i]`` is 0, or
 ``x == threshold`` when it is 1, and goes to ``left[i]`` if the test holds, else
-``right[i]``. The root is node 0.
+``right[i]``. The root is node 0; children are numbered after their parent, the right one
+right after the left one (``right[i] == left[i] + 1``: every builder makes them in pairs,
+and the packed model relies on it).
 
 Leaf payloads:
 - discrete trees (C4.5, stump): leaf ``j`` holds the outputs

@@ -321,6 +321,7 @@ def discrete_confidence(values, probs, lengths, n_trees):  # pragma: no cover (c
     probabilities floored at 0.01.
     """
     kl = 0.0
+    last_p, last_q, last_term = 1.0, 1.0, 0.0  # the latest term, often met again
     for a in range(n_trees):
         for b in range(n_trees):
             if a == b:
@@ -337,8 +338,9 @@ def discrete_confidence(values, probs, lengths, n_trees):  # pragma: no cover (c
                         found = True
                 if not found or q < _KL_FLOOR:
                     q = _KL_FLOOR
-                if p != q:  # (equal ones add p log 1 = 0)
-                    kl += p * np.log(p / q)
+                if p != last_p or q != last_q:
+                    last_p, last_q, last_term = p, q, p * np.log(p / q)
+                kl += last_term
     c = 1.0 - kl / (n_trees * (n_trees - 1)) / _KL_SCALE
     return min(1.0, max(0.0, c))
 

@@ -307,7 +307,7 @@ def scratch_fits(S, P):  # noqa: N803  # pragma: no cover (compiled)
     return _fits(S, unpack(P.ints, P.floats))
 
 
-@numba.njit(nogil=True, cache=True)
+@numba.njit(nogil=True, cache=True, inline="always")
 def _fits(S, V):  # noqa: N803  # pragma: no cover (compiled)
     return (
         S.tree_v.shape[0] == V.slots
@@ -320,8 +320,10 @@ def _fits(S, V):  # noqa: N803  # pragma: no cover (compiled)
 
 @numba.njit(nogil=True, cache=True, inline="always")
 def _leaf_of(nodes, node_values, base, x):  # pragma: no cover (compiled)
-    """Return the leaf that ``x`` reaches (numbered within its tree) in the tree whose
-    node records start at ``base`` (see :class:`Packed`)."""
+    """Return the leaf (numbered within its tree) that ``x`` reaches from node ``base``.
+
+    ``base`` is where the tree's node records start in ``nodes`` (see :class:`Packed`).
+    """
     i = base
     while True:
         test = nodes[i]
