@@ -24,13 +24,7 @@ from rl_agent.models.learner import TreeLearner
 from rl_agent.models.linear_splits import LinearSplitsTree
 from rl_agent.models.m5 import M5Tree
 from rl_agent.models.model import Change, Model, Prediction, unknown_prediction
-from rl_agent.models.packed import (
-    PackedModel,
-    Packer,
-    new_scratch,
-    query_state,
-    scratch_fits,
-)
+from rl_agent.models.packed import PackedModel, Packer, query_state
 from rl_agent.models.stump import Stump
 from rl_common import EnvDescription, Experience
 from rl_common.seeding import SeedLike, make_rng
@@ -157,7 +151,6 @@ class FactoredModel(Model):
         self.generation = 0
         self._packer = Packer()
         self._packed: PackedModel | None = None
-        self._scratch = None  # the work space of query(), made with the first pack
 
     def inputs(self, state: np.ndarray, action: int, history: Sequence[int] = ()) -> np.ndarray:
         """Return the forests' input vector for ``(state, history, action)``.
@@ -234,9 +227,7 @@ class FactoredModel(Model):
         builds the inputs (as :meth:`inputs`): reward and termination probability are the
         means of their forests' distributions (the reward clipped to the description's
         reward range, which a linear leaf can overshoot); the confidence is (reward +
-        termination + every feature's confidence) / (n + 2). Not for concurrent callers
-        (they share one work space): threads use :func:`~.packed.query_packed` with a
-        scratch each.
+        termination + every feature's confidence) / (n + 2).
 
         Raises:
             ValueError: as :meth:`inputs`.
@@ -255,7 +246,7 @@ class FactoredModel(Model):
         packed = self._packed if self._packed is not None else self.packed
         past = np.asarray(history, dtype=np.int64) if history else _NO_HISTORY
         status, states, probs, reward, terminal, confidence = query_state(
-            packed.ints, packed.floats, state, int(action), past, self._scratch
+            packed.ints, packed.floats, state, int(action), past
         )
         if status:
             self.inputs(state, action, history)  # raises the ValueError that explains it
@@ -270,8 +261,6 @@ class FactoredModel(Model):
         """
         if self._packed is None:
             self._packed = self._packer.pack(self, self.generation)
-            if self._scratch is None or not scratch_fits(self._scratch, self._packed):
-                self._scratch = new_scratch(self._packed)
         return self._packed
 
     def copy(self) -> FactoredModel:

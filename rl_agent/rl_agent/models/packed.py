@@ -301,12 +301,6 @@ def new_scratch(P):  # noqa: N803  # pragma: no cover (compiled)
     return _scratch_for(V, rows)
 
 
-@numba.njit(nogil=True, cache=True)
-def scratch_fits(S, P):  # noqa: N803  # pragma: no cover (compiled)
-    """Return True if the scratch ``S`` can serve queries of ``P`` without allocating."""
-    return _fits(S, unpack(P.ints, P.floats))
-
-
 @numba.njit(nogil=True, cache=True, inline="always")
 def _fits(S, V):  # noqa: N803  # pragma: no cover (compiled)
     return (
@@ -505,14 +499,15 @@ def query_packed(P, x, scratch=None):  # noqa: N803  # pragma: no cover (compile
 
 
 @numba.njit(nogil=True, cache=True)
-def query_state(ints, floats, state, action, history, scratch):  # pragma: no cover (compiled)
+def query_state(ints, floats, state, action, history):  # pragma: no cover (compiled)
     """Build the inputs of ``(state, history, action)`` and answer as :func:`query_packed`.
 
-    ``ints`` and ``floats`` are a :class:`PackedModel`'s arrays (crossing from Python one by
-    one is cheaper than as a tuple); ``history`` holds up to k past actions, oldest first.
-    Returns ``(status, next_states, probs, reward, terminal, confidence)``; status 1 means
-    the state is not finite, 2 that a history action is out of range (the other values are
-    then placeholders).
+    ``ints`` and ``floats`` are a :class:`PackedModel`'s arrays (from Python, two arrays
+    cross into compiled code much faster than the decoded views or a scratch); ``history``
+    holds up to k past actions, oldest first. The work space is allocated per call, so
+    concurrent callers are safe. Returns ``(status, next_states, probs, reward, terminal,
+    confidence)``; status 1 means the state is not finite, 2 that a history action is out
+    of range (the other values are then placeholders).
     """
     V = unpack(ints, floats)  # noqa: N806
     n, n_actions = V.n_features, V.num_actions
@@ -528,6 +523,5 @@ def query_state(ints, floats, state, action, history, scratch):  # pragma: no co
         x[offset + past] = 1.0
         offset += n_actions
     x[n + V.history * n_actions + action] = 1.0
-    work = scratch if _fits(scratch, V) else _scratch_for(V, _CALL_ROWS)
-    states, probs, reward, terminal, confidence = _query(V, work, x)
+    states, probs, reward, terminal, confidence = _query(V, _scratch_for(V, _CALL_ROWS), x)
     return 0, states, probs, reward, terminal, confidence
