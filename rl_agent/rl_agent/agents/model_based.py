@@ -18,7 +18,7 @@ from rl_agent.agents.files import read_archive, write_archive
 from rl_agent.models.exploration import MODES, ExplorationModel
 from rl_agent.models.factored import FactoredModel
 from rl_agent.models.forest import Combination
-from rl_agent.models.model import Model
+from rl_agent.models.model import Change, Model
 from rl_agent.models.rmax import RMaxModel
 from rl_agent.planners.base import Planner, make_discretizer
 from rl_agent.planners.mbs import MBS
@@ -332,7 +332,7 @@ class ModelBasedAgent(Agent):
             changed = self.model.update(experiences)
         for experience in experiences:
             self.planner.observe(experience)
-        if changed:
+        if changed & Change.OUTCOMES:  # a confidence alone is read by no planner
             self.planner.plan_on_new_model()
 
     def first_action(self, state: np.ndarray) -> int:

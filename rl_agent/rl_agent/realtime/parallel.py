@@ -36,7 +36,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from rl_agent.models.factored import FactoredModel
-from rl_agent.models.model import Model
+from rl_agent.models.model import Change, Model
 from rl_agent.planners.uct import UCT
 from rl_agent.realtime.workers import Worker
 from rl_common import Experience
@@ -236,11 +236,11 @@ class RealTimePlanner:
             experiences = [e for e, _ in batch]
             histories = [h for _, h in batch]
             if self._packs:
-                changed = self.model.update(experiences, histories)
+                changed = self.model.update(experiences, histories) & Change.OUTCOMES
                 packed = self.model.packed if changed else None
             else:
                 with self._model_lock:
-                    changed = self.model.update(experiences)
+                    changed = self.model.update(experiences) & Change.OUTCOMES
                 packed = None
             with self._state_lock:
                 if changed:
