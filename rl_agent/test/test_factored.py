@@ -134,11 +134,17 @@ def test_generation_counts_reported_changes():
                                                  ("stump", "separate")])
 def test_repacking_only_replaced_trees_equals_a_fresh_pack(learner, combination):
     model = FactoredModel(DESC, learner=learner, n_trees=3, combination=combination, seed=0)
+    kept = 0
     for e in line_experiences(40):
-        model.update([e])
+        before = model._packed
+        if not model.update([e]):  # no prediction moved: the pack stays
+            assert model.packed is before
+            kept += 1
+            continue
         packed, fresh = model.packed, pack(model, model.generation)
         assert np.array_equal(packed.ints, fresh.ints)
         assert np.array_equal(packed.floats, fresh.floats, equal_nan=True)
+    assert kept < 40
 
 
 def test_min_prob_must_be_a_probability():

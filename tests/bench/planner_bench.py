@@ -33,6 +33,7 @@ import time
 
 import numpy as np
 
+from rl_agent.models.model import Change
 from rl_env.registry import spec
 from rl_experiment import resolve
 from rl_experiment.runner import build, episodes, steps
@@ -96,7 +97,7 @@ class UpdateTimer:
         self.train_ms.append(1e3 * (middle - start))
         self.publish_ms.append(1e3 * (end - middle))
         self.updates += 1
-        self.reported += bool(changed)
+        self.reported += bool(changed & Change.OUTCOMES)  # what the planner re-plans on
         self.actual += before != self._predict()
         for e, h in zip(experiences, histories or [()] * len(experiences), strict=True):
             pair = (np.asarray(e.state, dtype=np.float64), int(e.action), tuple(h))

@@ -215,9 +215,9 @@ class FactoredModel(Model):
             for i, forest in enumerate(self.feature_forests):
                 changed |= forest.add_batch(X[live], nxt[:, i])
         self.n_experiences += len(experiences)
-        self._packed = None  # repacked at the next query
-        if changed:
+        if changed:  # else the pack stays: no prediction moved beyond the tolerance
             self.generation += 1
+            self._packed = None  # repacked at the next query
         return changed
 
     def query(self, state: np.ndarray, action: int, history: Sequence[int] = ()) -> Prediction:
@@ -256,8 +256,9 @@ class FactoredModel(Model):
     def packed(self) -> PackedModel:
         """The forests packed for compiled queries, tagged with the :attr:`generation`.
 
-        It holds every example learnt so far; it is repacked after updates, reusing the
-        segments of the trees they did not replace.
+        It is the model as of the last update that reported a change (later updates moved
+        no prediction beyond the tolerance); it is repacked after such an update, reusing
+        the segments of the trees it did not replace.
         """
         if self._packed is None:
             self._packed = self._packer.pack(self, self.generation)

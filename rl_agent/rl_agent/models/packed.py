@@ -143,6 +143,10 @@ def _node_records(tree: FlatTree) -> np.ndarray:
     return records.ravel()
 
 
+#: The tree of the full-data slot of a forest without one (never modified).
+_NO_TREE = FlatTree()
+
+
 class Packer:
     """Packs a factored model's forests, reusing the pieces of trees not replaced since.
 
@@ -194,10 +198,9 @@ class Packer:
             self._floats = [[np.zeros(0)] * n for _ in self._floats]
             self._sizes = np.zeros((4, n), dtype=np.int64)
             self._widths = np.ones(n, dtype=np.int64)
-        empty = FlatTree()
         for o, forest in enumerate(forests):
             members = [t.tree for t in forest.trees]
-            members.append(forest.full_tree.tree if forest.full_tree is not None else empty)
+            members.append(forest.full_tree.tree if forest.full_tree is not None else _NO_TREE)
             for s, tree in enumerate(members):
                 if self._trees[o * slots + s] is not tree:
                     self._place(o * slots + s, tree, forest.discrete, model.n_inputs)
