@@ -18,7 +18,6 @@ from rl_common.ros import (
     STATE_REWARD_TOPIC,
     action_to_msg,
     experiment_info_to_msg,
-    latched_qos,
     msg_to_description,
     msg_to_experience,
     msg_to_state_reward,
@@ -34,7 +33,7 @@ from rl_msgs.msg import (
 
 
 class ScriptedAgent:
-    """Subscribes like the agent node; the test decides every action."""
+    """Subscribes like the agent node (volatile); the test decides every action."""
 
     def __init__(self, name: str = "scripted_agent") -> None:
         rclpy.init()
@@ -44,15 +43,15 @@ class ScriptedAgent:
         self.states: list[tuple[np.ndarray, float, bool]] = []
         self.node.create_subscription(
             RLEnvDescription, DESCRIPTION_TOPIC,
-            lambda m: self.descriptions.append(msg_to_description(m)), latched_qos(),
+            lambda m: self.descriptions.append(msg_to_description(m)), stream_qos(1),
         )
         self.node.create_subscription(
             RLEnvSeedExperience, SEED_TOPIC,
-            lambda m: self.seeds.append(msg_to_experience(m)), latched_qos(SEED_QUEUE_DEPTH),
+            lambda m: self.seeds.append(msg_to_experience(m)), stream_qos(SEED_QUEUE_DEPTH),
         )
         self.node.create_subscription(
             RLStateReward, STATE_REWARD_TOPIC,
-            lambda m: self.states.append(msg_to_state_reward(m)), latched_qos(),
+            lambda m: self.states.append(msg_to_state_reward(m)), stream_qos(1),
         )
         self.action_pub = self.node.create_publisher(RLAction, ACTION_TOPIC, stream_qos())
         self.info_pub = self.node.create_publisher(

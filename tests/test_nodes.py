@@ -146,9 +146,9 @@ def test_ctrl_c_while_the_agent_plans_stops_both_nodes_cleanly():
             # after numba has compiled what the first steps needed
             agent.wait_for(r"episode 1: \d+ actions so far", timeout=300, count=2)
             agent.proc.send_signal(signal.SIGINT)
-            assert agent.wait(30) == 130
+            assert agent.wait(30) == 0
         env.proc.send_signal(signal.SIGTERM)
-        assert env.wait(30) == 143
+        assert env.wait(30) == 0
     for output in (agent.output, env.output):
         for sign in ("Traceback", "Failed to publish", "Exception in", "Error occurred"):
             assert sign not in output, output

@@ -11,14 +11,16 @@ import signal
 import sys
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 import rclpy
-from rcl_interfaces.msg import ParameterDescriptor
+from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+from rclpy.exceptions import ParameterUninitializedException
 from rclpy.executors import ExternalShutdownException
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 from rclpy.utilities import remove_ros_args
@@ -55,7 +57,12 @@ def latched_qos(depth: int = 1) -> QoSProfile:
 
 
 def stream_qos(depth: int = 10) -> QoSProfile:
-    """Reliable, volatile QoS for the agent's actions and episode reports."""
+    """Reliable, volatile QoS: the agent's actions and reports, and every subscription.
+
+    A volatile subscription matches volatile publishers (a bridge with default QoS) and
+    transient-local ones (the env node) alike; it gets no history, so the env node re-sends
+    what a late subscriber missed (docs/protocol.md).
+    """
     return QoSProfile(
         history=HistoryPolicy.KEEP_LAST,
         depth=depth,
@@ -163,25 +170,94 @@ def experiment_info_to_msg(episode: int, reward: float, actions: int) -> RLExper
 
 
 def declare_options(
-    node: Node, specs: Mapping[str, OptionSpec], owner: str, defaults: Mapping[str, Any] = {}
+    node: Node,
+    specs: Mapping[str, OptionSpec],
+    owner: str,
+    defaults: Mapping[str, Any] = {},
+    *,
+    read_only: bool = True,
 ) -> dict[str, Any]:
     """Declare one ROS parameter per option of ``specs``; return the checked values by name.
 
     The parameters are dynamically typed and checked by :func:`rl_common.options.coerce`,
     as every other way of setting an option is: an integer is accepted for a float
     (``-p alpha:=1``), any other type mismatch is an error naming the option and the type.
-    ``defaults`` overrides the specs' defaults.
+    ``defaults`` overrides the specs' defaults. Each parameter's descriptor carries the
+    option's help as its description; ``read_only`` parameters are refused by rclpy when
+    set at run time (``ros2 param set`` answers that the parameter is read-only).
 
     Raises:
         TypeError: if a value has the wrong type.
     """
-    dynamic = ParameterDescriptor(dynamic_typing=True)
     values = {}
     for name, spec in specs.items():
         default = defaults.get(name, spec.default)
-        value = node.declare_parameter(name, default, dynamic).value
+        descriptor = ParameterDescriptor(
+            description=spec.help, dynamic_typing=True, read_only=read_only
+        )
+        value = node.declare_parameter(name, default, descriptor).value
         values[name] = coerce(spec, value, owner)
     return values
+
+
+def declare_array(node: Node, name: str, description: str) -> list[float] | None:
+    """Declare the read-only float-array parameter ``name`` (no default).
+
+    Returns:
+        Its values, or None when it is not set.
+    """
+    descriptor = ParameterDescriptor(description=description, read_only=True)
+    node.declare_parameter(name, Parameter.Type.DOUBLE_ARRAY, descriptor)
+    try:
+        return list(node.get_parameter(name).value)
+    except ParameterUninitializedException:
+        return None
+
+
+class RuntimeParameter(NamedTuple):
+    """A parameter that may change while the node runs.
+
+    Attributes:
+        spec: its option spec (the new value is coerced to its type).
+        check: raises ValueError (the reason) for a value the node cannot take.
+        apply: takes a checked value into use.
+    """
+
+    spec: OptionSpec
+    check: Callable[[Any], None]
+    apply: Callable[[Any], None]
+
+
+def accept_runtime_parameters(
+    node: Node, runtime: Mapping[str, RuntimeParameter], owner: str
+) -> None:
+    """Apply parameter changes at run time to ``runtime`` parameters, refuse all others.
+
+    Every parameter of a request is checked before any is applied, so a request is taken
+    whole or refused whole; a refusal gives the reason (``ros2 param set`` prints it).
+    """
+
+    def on_set(params: list[Parameter]) -> SetParametersResult:
+        values = []
+        for param in params:
+            entry = runtime.get(param.name)
+            if entry is None:
+                return SetParametersResult(
+                    successful=False,
+                    reason=f"{param.name} cannot change while {owner} runs; restart it",
+                )
+            try:
+                value = coerce(entry.spec, param.value, owner)
+                entry.check(value)
+            except (TypeError, ValueError) as exc:
+                return SetParametersResult(successful=False, reason=str(exc))
+            values.append((entry, value))
+        for entry, value in values:
+            entry.apply(value)
+            node.get_logger().info(f"parameter {entry.spec.name} set to {value!r}")
+        return SetParametersResult(successful=True)
+
+    node.add_on_set_parameters_callback(on_set)
 
 
 def reject_unknown_parameters(node: Node) -> None:
@@ -204,23 +280,25 @@ class NodeError(Exception):
 
 
 class _Stop:
-    """SIGINT and SIGTERM handler: the first asks the spin loop to stop, a second forces it.
+    """SIGINT and SIGTERM handler: asks the spin loop to stop; it never raises.
 
-    The first signal only sets ``signum``: a callback that is running (an agent's planning
-    step) finishes and publishes with a valid context, and the loop ends before the next.
+    It only sets ``signum``: a callback that is running (an agent's planning step) finishes
+    and publishes with a valid context, and the loop ends before the next. Later signals
+    change nothing: under ``ros2 launch`` Ctrl-C reaches a node twice (from the terminal to
+    the process group, then from launch), and an exception raised in a handler while C++
+    runs a Python callback aborts the process (pybind11 ``error_already_set``).
     """
 
     def __init__(self) -> None:
         self.signum: int | None = None
 
     def __call__(self, signum: int, frame: object) -> None:
-        if self.signum is not None:
-            raise KeyboardInterrupt
-        self.signum = signum
+        if self.signum is None:
+            self.signum = signum
 
 
 #: Exit codes of :func:`run_node`.
-EXIT_DONE, EXIT_USAGE, EXIT_INTERRUPTED, EXIT_TERMINATED = 0, 2, 130, 143
+EXIT_DONE, EXIT_USAGE = 0, 2
 
 
 def _ros_arguments_error(exc: Exception) -> str:
@@ -273,11 +351,12 @@ def run_node(
     :class:`NodeError` raised while it runs, is reported as one line on stderr with exit
     code 2, never as a traceback. Ctrl-C (SIGINT) and SIGTERM stop the node cleanly: the
     callback that is running finishes (rclpy's own signal handlers, which would invalidate
-    its context, are off) and the loop ends; a second signal stops it at once.
+    its context, are off), the loop ends and the node is destroyed (its files flushed and
+    closed); further signals are ignored until then.
 
     Returns:
-        The process exit code: 0 on a normal end, 2 on bad arguments or parameters or a
-        NodeError, 130 after Ctrl-C, 143 after SIGTERM.
+        The process exit code: 0 on a normal end and after SIGINT or SIGTERM, 2 on bad
+        arguments or parameters or a NodeError.
     """
     argv = list(sys.argv if args is None else args)
     prog = Path(argv[0]).name if argv else "node"
@@ -304,7 +383,7 @@ def run_node(
     except NodeError as exc:
         print(f"{prog}: error: {exc}", file=sys.stderr)
         return EXIT_USAGE
-    except (KeyboardInterrupt, ExternalShutdownException):
+    except ExternalShutdownException:
         pass
     finally:
         # a further Ctrl-C or SIGTERM must not cut the clean-up short
@@ -315,6 +394,4 @@ def run_node(
         rclpy.try_shutdown()
         for sig, handler in previous.items():
             signal.signal(sig, handler)
-    if stop.signum is not None:
-        return EXIT_TERMINATED if stop.signum == signal.SIGTERM else EXIT_INTERRUPTED
     return EXIT_DONE

@@ -2,18 +2,21 @@
 
 Run ``ros2 run rl_agent agent --ros-args -p agent:=random -p seed:=1 -p episodes:=10``.
 Parameters: ``agent`` (a registry name), ``seed`` (the agent's stream is seeded with
-seed + 1, as in the release), ``episodes`` (stop after this many episodes; 0 runs forever),
-``steps`` (stop after this many actions in all, which also ends a domain that never
-ends; 0: no limit), plus every option of the chosen agent. ``agent --help`` lists them all.
+seed + 1, as in the release), ``episodes``, ``steps``, ``max_steps``, the description
+parameters (``num_actions`` ... for a bridge that publishes only states), the input checks
+(``range_tolerance``, ``env_timeout``), persistence (``save_path``, ``save_period``), plus
+every option of the chosen agent. ``agent --help`` lists them all; docs/protocol.md has
+the rules this node follows.
 
 The options are checked when the node starts (:func:`rl_agent.registry.check_agent`), so
 a bad one stops it at once with one line and exit code 2. The agent is built when the
-environment's description arrives. Seeds and a state that arrive before the description
-are kept and used once the agent exists (ROS 2 does not order messages across topics).
-Each state message is answered with an action on ``rl_agent/rl_action``; a terminal one
-with an RLExperimentInfo instead, after which the env resets and sends the next episode's
-start state. Episodes are numbered from 1, as in the experiment runner's files; a line
-reports each episode, and one every ``PROGRESS_SECONDS`` within a long one.
+environment's description arrives (or at once from the description parameters). Seeds and
+a state that arrive before the description are kept and used once the agent exists (ROS 2
+does not order messages across topics). Each state message is answered with an action on
+``rl_agent/rl_action``; a terminal one (or the one after ``max_steps`` actions) with an
+RLExperimentInfo instead, after which the env resets and sends the next episode's start
+state. A message that does not fit the environment is rejected with a log line and changes
+nothing.
 """
 
 from __future__ import annotations
@@ -21,10 +24,14 @@ from __future__ import annotations
 import sys
 import textwrap
 import time
+from collections.abc import Callable
+from typing import Any
 
+import numpy as np
 import rclpy
 from rclpy.node import Node
 
+from rl_agent.agents.persistence import SaveDirectory
 from rl_agent.registry import AGENTS, agent_options, check_agent, make_agent
 from rl_common import Agent, EnvDescription, Experience
 from rl_common.options import OptionSpec, describe, describe_shared
@@ -36,10 +43,12 @@ from rl_common.ros import (
     SEED_TOPIC,
     STATE_REWARD_TOPIC,
     NodeError,
+    RuntimeParameter,
+    accept_runtime_parameters,
     action_to_msg,
+    declare_array,
     declare_options,
     experiment_info_to_msg,
-    latched_qos,
     msg_to_description,
     msg_to_experience,
     msg_to_state_reward,
@@ -71,6 +80,54 @@ PARAMETERS = {
         help="stop after this many actions in all (0: no limit); ends a domain that never "
         "ends.",
     ),
+    "max_steps": OptionSpec(
+        "max_steps", int, 0,
+        help="end an episode after this many actions as the experiment runner does (the "
+        "last reward is learnt, its action not taken); give it the env node's max_steps "
+        "(0: no cap).",
+    ),
+    "range_tolerance": OptionSpec(
+        "range_tolerance", float, 100.0,
+        help="reject a state or reward beyond the described range by more than this many "
+        "times the range's width (at least 1).",
+    ),
+    "env_timeout": OptionSpec(
+        "env_timeout", float, 2.0,
+        help="seconds without a state after which a different description (another or a "
+        "restarted env) is taken; before that it is refused.",
+    ),
+    "save_path": OptionSpec(
+        "save_path", str, "",
+        help="directory of the crash-safe experience log and the saved agent; a restart "
+        "with the same directory, agent, options and environment resumes ('': none).",
+    ),
+    "save_period": OptionSpec(
+        "save_period", float, 60.0,
+        help="seconds between saves of the learned state to save_path (0: at shutdown only).",
+    ),
+}
+#: The parameters that describe the environment instead of its description message.
+DESCRIPTION_PARAMETERS = {
+    "num_actions": OptionSpec(
+        "num_actions", int, 0,
+        help="the environment's actions: with it (and min_state, max_state) the description "
+        "comes from these parameters and description messages are ignored (0: from the "
+        "rl_env_description topic).",
+    ),
+    "max_reward": OptionSpec("max_reward", float, 1.0, help="largest one-step reward."),
+    "reward_range": OptionSpec(
+        "reward_range", float, 1.0, help="largest minus smallest one-step reward."
+    ),
+    "episodic": OptionSpec("episodic", bool, True, help="the task has terminal states."),
+    "stochastic": OptionSpec(
+        "stochastic", bool, True, help="transitions or rewards are random."
+    ),
+    "title": OptionSpec("title", str, "bridge", help="the environment's name, for logs."),
+}
+#: Float-array parameters of the description (no default), with their meaning.
+DESCRIPTION_ARRAYS = {
+    "min_state": "minimum of each state feature (with num_actions).",
+    "max_state": "maximum of each state feature (with num_actions).",
 }
 
 
@@ -94,16 +151,23 @@ def usage(prog: str = "agent") -> str:
 
     shared = {name: options_of(name) for name in AGENTS}
     names = [f"{name:12} {spec.summary}" for name, spec in AGENTS.items()]
+    arrays = [f"{name} (float array, no default): {text}"
+              for name, text in DESCRIPTION_ARRAYS.items()]
     return "\n".join([
         f"usage: {prog} [-h] [--ros-args (-p NAME:=VALUE | --params-file FILE) ...]",
         "",
         "The agent node: runs one agent against the env node (or a robot) over the rl_msgs",
         "topics (docs/protocol.md). It is set by ROS parameters after --ros-args; any other",
         "argument is an error. Bad options stop it at start: one line, exit code 2. Exit",
-        "codes: 0 done (episodes or steps reached), 2 bad options, 130 Ctrl-C, 143 SIGTERM.",
+        "codes: 0 done (episodes or steps reached, or stopped by SIGINT/SIGTERM), 2 bad",
+        "options. At run time, episodes, steps, max_steps, range_tolerance, env_timeout and",
+        "save_period can be set (ros2 param set); every other parameter is read-only.",
         "",
         "parameters:",
         block([describe(spec) for spec in PARAMETERS.values()]),
+        "",
+        "the environment's description, for a bridge that publishes none:",
+        block([describe(spec) for spec in DESCRIPTION_PARAMETERS.values()] + arrays),
         "",
         "options of the agents (parameters too):",
         block(describe_shared(shared, "agent")),
@@ -111,6 +175,53 @@ def usage(prog: str = "agent") -> str:
         "agents (agent):",
         block(names),
     ])
+
+
+def same_description(a: EnvDescription, b: EnvDescription) -> bool:
+    """Return True if ``a`` and ``b`` describe the same environment, field by field."""
+    return (
+        a.num_actions == b.num_actions
+        and np.array_equal(a.min_state, b.min_state)
+        and np.array_equal(a.max_state, b.max_state)
+        and (a.max_reward, a.reward_range, a.episodic, a.stochastic, a.title)
+        == (b.max_reward, b.reward_range, b.episodic, b.stochastic, b.title)
+    )
+
+
+def misfit(
+    description: EnvDescription, state: np.ndarray, reward: float, tolerance: float
+) -> str:
+    """Return why ``state`` and ``reward`` do not fit ``description``, or "" if they do.
+
+    A value fits if it lies within its described range widened on each side by
+    ``tolerance`` times the range's width (a width under 1 counts as 1).
+    """
+    d = description
+    if state.size != d.num_states:
+        return f"{state.size} features; the environment has {d.num_states}"
+    slack = tolerance * np.maximum(d.max_state - d.min_state, 1.0)
+    outside = np.flatnonzero((state < d.min_state - slack) | (state > d.max_state + slack))
+    if outside.size:
+        i = int(outside[0])
+        return (
+            f"feature {i} is {state[i]:g}, outside [{d.min_state[i]:g}, {d.max_state[i]:g}] "
+            f"by more than range_tolerance {tolerance:g} x its width"
+        )
+    slack = tolerance * max(d.reward_range, 1.0)
+    if not d.min_reward - slack <= reward <= d.max_reward + slack:
+        return (
+            f"reward {reward:g} is outside [{d.min_reward:g}, {d.max_reward:g}] by more than "
+            f"range_tolerance {tolerance:g} x its width"
+        )
+    return ""
+
+
+def _non_negative(name: str) -> Callable[[Any], None]:
+    def check(value: Any) -> None:
+        if value < 0:
+            raise ValueError(f"{name} must be >= 0, got {value}")
+
+    return check
 
 
 class AgentNode(Node):
@@ -121,41 +232,101 @@ class AgentNode(Node):
         own = declare_options(self, {"agent": PARAMETERS["agent"]}, "the agent node")
         self.agent_name = own["agent"]
         specs = options_of(self.agent_name)
-        own.update(
-            declare_options(self, {k: PARAMETERS[k] for k in ("seed", "episodes", "steps")},
-                            "the agent node")
-        )
-        self.seed, self.max_episodes, self.max_steps = own["seed"], own["episodes"], own["steps"]
-        for name in ("episodes", "steps"):
-            if own[name] < 0:
-                raise ValueError(f"{name} must be >= 0, got {own[name]}")
+        runtime_names = ("episodes", "steps", "max_steps", "range_tolerance", "env_timeout",
+                         "save_period")
+        own.update(declare_options(self, {k: PARAMETERS[k] for k in ("seed", "save_path")},
+                                   "the agent node"))
+        own.update(declare_options(self, {k: PARAMETERS[k] for k in runtime_names},
+                                   "the agent node", read_only=False))
+        for name in runtime_names:
+            _non_negative(name)(own[name])
+        self.seed, self.save_path = own["seed"], own["save_path"]
+        self.max_episodes, self.max_steps = own["episodes"], own["steps"]
+        self.episode_cap, self.tolerance = own["max_steps"], own["range_tolerance"]
+        self.env_timeout, self.save_period = own["env_timeout"], own["save_period"]
+        fixed = self._declare_description()
         self.options = declare_options(self, specs, f"agent {self.agent_name!r}")
         reject_unknown_parameters(self)
         check_agent(self.agent_name, **self.options)
+        self._accept_runtime_parameters()
+
         self.agent: Agent | None = None
         self.description: EnvDescription | None = None
+        self.store: SaveDirectory | None = None
+        self._from_parameters = fixed is not None
+        self._refused: EnvDescription | None = None  # a different description, kept
         self._pending_seeds: list[Experience] = []
         self._pending_state: RLStateReward | None = None
+        self._seen_seeds: set[bytes] = set()
+        self._last_state_at = time.monotonic()
+        self._prev_state: np.ndarray | None = None
+        self._prev_action = 0
         self.episode = 1
         self.episode_reward = 0.0
         self.actions = 0
         self.total_actions = 0
         self._reported_at = time.monotonic()
+        self._saved_at = time.monotonic()
 
         self._action_pub = self.create_publisher(RLAction, ACTION_TOPIC, stream_qos())
         self._info_pub = self.create_publisher(
             RLExperimentInfo, EXPERIMENT_INFO_TOPIC, stream_qos()
         )
+        # volatile subscriptions match volatile (bridge) and transient-local (env node)
+        # publishers; the env node re-sends what a late subscriber missed
         self.create_subscription(
-            RLEnvDescription, DESCRIPTION_TOPIC, self._on_description, latched_qos()
+            RLEnvDescription, DESCRIPTION_TOPIC, self._on_description, stream_qos(1)
         )
         self.create_subscription(
-            RLEnvSeedExperience, SEED_TOPIC, self._on_seed, latched_qos(SEED_QUEUE_DEPTH)
+            RLEnvSeedExperience, SEED_TOPIC, self._on_seed, stream_qos(SEED_QUEUE_DEPTH)
         )
-        self.create_subscription(
-            RLStateReward, STATE_REWARD_TOPIC, self._on_state, latched_qos()
+        self.create_subscription(RLStateReward, STATE_REWARD_TOPIC, self._on_state, stream_qos(1))
+        self.create_timer(0.25, self._on_timer)
+        if fixed is not None:
+            self._adopt(fixed)
+        else:
+            self.get_logger().info(f"agent {self.agent_name!r} waiting for an environment")
+
+    def _declare_description(self) -> EnvDescription | None:
+        """Declare the description parameters; return their description if num_actions is set.
+
+        Raises:
+            ValueError: if num_actions is set without both arrays, or they are invalid.
+        """
+        values = declare_options(self, DESCRIPTION_PARAMETERS, "the agent node")
+        arrays = {name: declare_array(self, name, text)
+                  for name, text in DESCRIPTION_ARRAYS.items()}
+        if values["num_actions"] == 0:
+            return None
+        if arrays["min_state"] is None or arrays["max_state"] is None:
+            raise ValueError("num_actions needs min_state and max_state (float arrays)")
+        return EnvDescription(
+            num_actions=values["num_actions"],
+            min_state=np.asarray(arrays["min_state"], dtype=np.float64),
+            max_state=np.asarray(arrays["max_state"], dtype=np.float64),
+            **{k: values[k] for k in ("max_reward", "reward_range", "episodic", "stochastic",
+                                      "title")},
         )
-        self.get_logger().info(f"agent {self.agent_name!r} waiting for an environment")
+
+    def _accept_runtime_parameters(self) -> None:
+        def setter(attr: str) -> Callable[[Any], None]:
+            return lambda value: setattr(self, attr, value)
+
+        attrs = {"episodes": "max_episodes", "steps": "max_steps", "max_steps": "episode_cap",
+                 "range_tolerance": "tolerance", "env_timeout": "env_timeout",
+                 "save_period": "save_period"}
+        accept_runtime_parameters(
+            self,
+            {name: RuntimeParameter(PARAMETERS[name], _non_negative(name), setter(attr))
+             for name, attr in attrs.items()},
+            "the agent node",
+        )
+
+    # -- the environment --------------------------------------------------------------
+
+    def _env_silent(self) -> bool:
+        """Return True if no state was taken for env_timeout seconds (nor the agent built)."""
+        return time.monotonic() - self._last_state_at >= self.env_timeout
 
     def _on_description(self, msg: RLEnvDescription) -> None:
         try:
@@ -163,29 +334,77 @@ class AgentNode(Node):
         except ValueError as exc:
             self.get_logger().error(f"ignored an invalid environment description: {exc}")
             return
-        if self.agent is not None:
-            self.agent.close()
-            self.agent = None
+        current = self.description
+        if current is not None and same_description(description, current):
+            return  # the env re-announced itself (a late subscriber, or a restart)
+        if self._from_parameters:
+            self.get_logger().warning(
+                f"ignored the description of {description.title!r}: the environment is "
+                "described by this node's parameters (num_actions ...)"
+            )
+        elif current is None or self._env_silent():
+            self._adopt(description)
+        else:
+            if self._refused is None or not same_description(description, self._refused):
+                self.get_logger().warning(
+                    f"refused a different description ({description.title!r}: "
+                    f"{description.num_actions} actions, {description.num_states} features) "
+                    f"while serving {current.title!r}, whose last state came less than "
+                    f"env_timeout {self.env_timeout:g} s ago; taken if no state comes for "
+                    "that long"
+                )
+            self._refused = description
+
+    def _on_timer(self) -> None:
+        if self._refused is not None and self._env_silent():
+            refused, self._refused = self._refused, None
+            self._adopt(refused)
+        if (self.store is not None and self.save_period
+                and time.monotonic() - self._saved_at >= self.save_period):
+            self._save()
+
+    def _adopt(self, description: EnvDescription) -> None:
+        """Build the agent for ``description`` (closing any other), resume, play pending."""
+        self._close_agent()
         self.description = description
+        self._refused = None
         try:
             self.agent = make_agent(
                 self.agent_name, description, seed=self.seed + 1, **self.options
             )
+            if self.save_path:
+                self._resume(description)
         except (ValueError, TypeError, OSError) as exc:
             raise NodeError(
                 f"agent {self.agent_name!r} cannot act in {description.title!r}: {exc}"
             ) from None
         self.episode, self.episode_reward, self.actions = 1, 0.0, 0
+        self._last_state_at = time.monotonic()  # a different description must wait
         self.get_logger().info(
             f"environment {description.title!r}: {description.num_actions} actions, "
             f"{description.num_states} features; agent {self.agent_name!r} ready"
         )
-        if self._pending_seeds:
-            self.agent.seed_with(self._pending_seeds)
-            self._pending_seeds = []
+        pending, self._pending_seeds = self._pending_seeds, []
+        for seed in pending:
+            self._take_seed(seed)
         if self._pending_state is not None:
             state, self._pending_state = self._pending_state, None
             self._on_state(state)
+
+    def _resume(self, description: EnvDescription) -> None:
+        """Open save_path and bring the new agent to where its log ends."""
+        options = {**self.options, "seed": self.seed}
+        self.store = SaveDirectory(self.save_path, self.agent_name, options, description)
+        restored = self.store.restore(self.agent)
+        self._seen_seeds = {_seed_key(e) for e in restored.seeds}
+        self._saved_at = time.monotonic()
+        if restored.snapshot or restored.replayed:
+            self.get_logger().info(
+                f"resumed from {self.save_path!r}: snapshot of {restored.snapshot} "
+                f"experiences, {restored.replayed} replayed from the log"
+            )
+
+    # -- seeds and states -------------------------------------------------------------
 
     def _on_seed(self, msg: RLEnvSeedExperience) -> None:
         try:
@@ -194,9 +413,34 @@ class AgentNode(Node):
             self.get_logger().error(f"ignored an invalid seed experience: {exc}")
             return
         if self.agent is None:
+            if len(self._pending_seeds) >= SEED_QUEUE_DEPTH:
+                self.get_logger().error(
+                    f"ignored a seed experience: {SEED_QUEUE_DEPTH} wait for a description"
+                )
+                return
             self._pending_seeds.append(experience)
         else:
-            self.agent.seed_with([experience])
+            self._take_seed(experience)
+
+    def _take_seed(self, experience: Experience) -> None:
+        """Check a seed against the environment; learn from it once, log it."""
+        d = self.description
+        e = experience
+        why = misfit(d, e.state, e.reward, self.tolerance) or misfit(
+            d, e.next_state, e.reward, self.tolerance
+        )
+        if not why and not 0 <= e.action < d.num_actions:
+            why = f"action {e.action} is out of range [0, {d.num_actions})"
+        if why:
+            self.get_logger().error(f"ignored a seed experience: {why}")
+            return
+        key = _seed_key(e)
+        if key in self._seen_seeds:
+            return  # re-sent by the env (a restart, or a late subscriber)
+        self._seen_seeds.add(key)
+        if self.store is not None:
+            self.store.append(e, seed=True)
+        self.agent.seed_with([e])
 
     def _on_state(self, msg: RLStateReward) -> None:
         if self.agent is None or self.description is None:
@@ -207,12 +451,13 @@ class AgentNode(Node):
         except ValueError as exc:
             self.get_logger().error(f"ignored an invalid state message: {exc}")
             return
-        if state.size != self.description.num_states:
-            self.get_logger().error(
-                f"ignored a state of {state.size} features; the environment has "
-                f"{self.description.num_states}"
-            )
+        why = misfit(self.description, state, reward, self.tolerance)
+        if why:
+            self.get_logger().error(f"ignored a state message: {why}")
+            if self._refused is not None:
+                self._pending_state = msg  # maybe the refused env's, for when it is taken
             return
+        self._last_state_at = time.monotonic()
         if self.actions == 0:
             if terminal:
                 self.get_logger().warning("the start state is terminal; asking for a reset")
@@ -221,10 +466,18 @@ class AgentNode(Node):
             action = self.agent.first_action(state)
         else:
             self.episode_reward += reward
+            if self.store is not None:
+                self.store.append(
+                    Experience(self._prev_state, self._prev_action, reward, state, terminal)
+                )
             if terminal:
-                self._end_episode(reward)
+                self.agent.last_action(reward)
+                self._end_episode()
                 return
             action = self.agent.next_action(reward, state)
+            if self.episode_cap and self.actions >= self.episode_cap:
+                self._end_episode()  # learnt; the action is not taken, as in the runner
+                return
         if self.max_steps and self.total_actions >= self.max_steps:
             self.get_logger().info(
                 f"stopped after {self.total_actions} actions (steps); episode {self.episode} "
@@ -232,6 +485,7 @@ class AgentNode(Node):
             )
             rclpy.try_shutdown(context=self.context)
             return
+        self._prev_state, self._prev_action = state, action
         self.actions += 1
         self.total_actions += 1
         self._action_pub.publish(action_to_msg(action))
@@ -243,8 +497,7 @@ class AgentNode(Node):
                 f"{self.episode_reward:g}"
             )
 
-    def _end_episode(self, reward: float) -> None:
-        self.agent.last_action(reward)
+    def _end_episode(self) -> None:
         self.get_logger().info(
             f"Episode {self.episode} reward: {self.episode_reward:g} ({self.actions} actions)"
         )
@@ -258,12 +511,39 @@ class AgentNode(Node):
         self.episode += 1
         self.episode_reward, self.actions = 0.0, 0
 
-    def destroy_node(self) -> None:
-        """Close the agent (its threads and files), then the node."""
+    # -- saving and closing -----------------------------------------------------------
+
+    def _save(self) -> None:
+        self._saved_at = time.monotonic()
+        if self.store.save(self.agent):
+            self.get_logger().info(
+                f"saved the agent after {len(self.store.records)} experiences to "
+                f"{self.save_path!r}"
+            )
+
+    def _close_agent(self) -> None:
+        """Save (if save_path is set) and close the agent and its save directory."""
+        if self.store is not None:
+            self._save()
+            self.store.close()
+            self.store = None
         if self.agent is not None:
             self.agent.close()
             self.agent = None
+
+    def destroy_node(self) -> None:
+        """Save and close the agent (its threads and files), then the node."""
+        self._close_agent()
         super().destroy_node()
+
+
+def _seed_key(experience: Experience) -> bytes:
+    """Return the bytes that identify a seed experience (its float32 wire values)."""
+    e = experience
+    parts = (e.state.astype(np.float32), np.float32(e.reward), e.next_state.astype(np.float32))
+    return b"".join(p.tobytes() for p in parts) + np.int64(e.action).tobytes() + bytes(
+        [e.terminal]
+    )
 
 
 def main(args: list[str] | None = None) -> None:

@@ -10,20 +10,25 @@ arrays. ``env --help`` lists them all, from the same option specs the parameters
 declared from; any argument that is not a ROS argument is an error.
 
 Topics: publishes ``rl_env/rl_env_description``, ``rl_env/rl_seed`` and
-``rl_env/rl_state_reward``, all transient-local so that an agent that starts (or restarts)
-later still receives the description, every seed and the current state; subscribes to
-``rl_agent/rl_action`` (apply the action, publish the outcome) and
-``rl_agent/rl_experiment_info`` (reset, publish a fresh start state).
+``rl_env/rl_state_reward`` (transient-local); subscribes to ``rl_agent/rl_action`` (apply
+the action, publish the outcome) and ``rl_agent/rl_experiment_info`` (reset, publish a
+fresh start state). The agent node subscribes volatile, which gets no history: while the
+env waits for an action, it re-sends the description, the seeds and its current state
+every ``resend_period`` seconds if a new subscriber of its states appeared since it last
+sent them (an agent that started or restarted late). ``max_steps`` caps an episode as the
+experiment runner does (the registry's cap of the domain: 1000, 100 for the car tasks,
+none for the domains the runner runs step by step and for Gymnasium environments).
 """
 
 from __future__ import annotations
 
 import sys
 import textwrap
+from typing import Any
 
-from rclpy.exceptions import ParameterUninitializedException
+from rclpy.event_handler import PublisherEventCallbacks
 from rclpy.node import Node
-from rclpy.parameter import Parameter
+from rclpy.publisher import Publisher
 
 from rl_common import Environment
 from rl_common.interfaces import InvalidActionError
@@ -35,6 +40,9 @@ from rl_common.ros import (
     EXPERIMENT_INFO_TOPIC,
     SEED_TOPIC,
     STATE_REWARD_TOPIC,
+    RuntimeParameter,
+    accept_runtime_parameters,
+    declare_array,
     declare_options,
     description_to_msg,
     experience_to_msg,
@@ -64,6 +72,20 @@ ENV = OptionSpec("env", str, "taxi", help="the domain, by name (see below).")
 SEED = OptionSpec("seed", int, DEFAULT_SEED, help="seed of the domain's random stream.")
 #: Gymnasium bounds per feature, DOUBLE_ARRAY parameters (no default: the space's own).
 GYM_BOUNDS = ("min_state", "max_state")
+#: ``max_steps`` when not set: the runner's cap of the domain.
+MAX_STEPS = OptionSpec(
+    "max_steps", int, -1,
+    help="actions per episode: after this many, the next action starts a new episode "
+    "instead (give the agent node the same max_steps to end it as the experiment runner "
+    "does); -1: the experiment runner's cap of the domain (1000, 100 for the car tasks, "
+    "none for lightworld, stocks and Gymnasium); 0: no cap.",
+)
+RESEND_PERIOD = OptionSpec(
+    "resend_period", float, 0.5,
+    help="seconds between checks for a new subscriber of the states while waiting for an "
+    "action; one that appeared gets the description, seeds and current state again (0: "
+    "never re-send).",
+)
 
 
 def gym_options() -> dict[str, OptionSpec]:
@@ -96,7 +118,8 @@ def usage(prog: str = "env") -> str:
         "set by ROS parameters after --ros-args; any other argument is an error.",
         "",
         "parameters:",
-        block([describe(GYM_ID), describe(ENV), describe(SEED)]),
+        block([describe(GYM_ID), describe(ENV), describe(SEED), describe(MAX_STEPS),
+               describe(RESEND_PERIOD)]),
         "",
         "options of the domains (parameters too):",
         block(describe_shared(shared, "domain")),
@@ -116,60 +139,131 @@ class EnvNode(Node):
         super().__init__("rl_env")
         gym_id = declare_options(self, {"gym_id": GYM_ID}, "the env node")["gym_id"]
         self.env = self._make_gym(gym_id) if gym_id else self._make_domain()
+        cap = registry.spec(self.name).max_steps if self.name else 0
+        default_cap = 0 if not self.name or registry.spec(self.name).stepwise else cap
+        own = declare_options(self, {"max_steps": MAX_STEPS, "resend_period": RESEND_PERIOD},
+                              "the env node", read_only=False)
         reject_unknown_parameters(self)
+        check_max_steps(own["max_steps"])
+        check_resend_period(own["resend_period"])
+        self._default_cap = default_cap
+        self.max_steps = default_cap if own["max_steps"] == -1 else own["max_steps"]
+        self.resend_period = own["resend_period"]
+        accept_runtime_parameters(self, {
+            "max_steps": RuntimeParameter(MAX_STEPS, check_max_steps, self._set_max_steps),
+            "resend_period": RuntimeParameter(
+                RESEND_PERIOD, check_resend_period, self._set_resend_period
+            ),
+        }, "the env node")
 
-        seeds = self.env.seed_experiences()
-        self._description_pub = self.create_publisher(
-            RLEnvDescription, DESCRIPTION_TOPIC, latched_qos()
-        )
-        self._seed_pub = self.create_publisher(
-            RLEnvSeedExperience, SEED_TOPIC, latched_qos(len(seeds))
-        )
-        self._state_pub = self.create_publisher(RLStateReward, STATE_REWARD_TOPIC, latched_qos())
+        self.seeds = self.env.seed_experiences()
+        # per topic: subscriptions matched so far, and how many when last published
+        self._matched = {topic: 0 for topic in (DESCRIPTION_TOPIC, SEED_TOPIC, STATE_REWARD_TOPIC)}
+        self._sent = dict(self._matched)
+        self._description_pub = self._publisher(RLEnvDescription, DESCRIPTION_TOPIC, 1)
+        self._seed_pub = self._publisher(RLEnvSeedExperience, SEED_TOPIC, len(self.seeds))
+        self._state_pub = self._publisher(RLStateReward, STATE_REWARD_TOPIC, 1)
         self.create_subscription(RLAction, ACTION_TOPIC, self._on_action, stream_qos())
         self.create_subscription(
             RLExperimentInfo, EXPERIMENT_INFO_TOPIC, self._on_experiment_info, stream_qos()
         )
+        self._resend_timer = self.create_timer(self.resend_period or 1.0, self._on_resend)
+        if not self.resend_period:
+            self._resend_timer.cancel()
 
-        self._description_pub.publish(description_to_msg(self.env.description))
-        for exp in seeds:
-            self._seed_pub.publish(experience_to_msg(exp))
         self.get_logger().info(
             f"serving {self.env.description.title!r}; {self.env.num_actions} actions, "
-            f"{self.env.description.num_states} features, {len(seeds)} seed experiences"
+            f"{self.env.description.num_states} features, {len(self.seeds)} seed experiences"
+            + (f", episodes capped at {self.max_steps} actions" if self.max_steps else "")
         )
+        self.env.reset()  # each episode starts from reset(), as in the experiment runner
+        self.steps = 0
+        self._announce()
         self._publish_state(0.0)
 
     def _make_domain(self) -> Environment:
         name = declare_options(self, {"env": ENV}, "the env node")["env"]
+        self.name = name
         specs = registry.option_specs(name)
         options = declare_options(self, specs, f"environment {name!r}", {"seed": DEFAULT_SEED})
         self.get_logger().info(f"domain {name!r} with options {options}")
         return registry.make(name, **options)
 
     def _make_gym(self, gym_id: str) -> Environment:
-        bounds = {}
-        for name in GYM_BOUNDS:
-            self.declare_parameter(name, Parameter.Type.DOUBLE_ARRAY)
-            try:
-                bounds[name] = list(self.get_parameter(name).value)
-            except ParameterUninitializedException:
-                bounds[name] = None
+        self.name = ""
+        docs = arg_docs(GymEnvironment)
+        bounds = {name: declare_array(self, name, docs[name]) for name in GYM_BOUNDS}
         specs = gym_options()
         options = declare_options(self, specs, f"Gymnasium {gym_id!r}", {"seed": DEFAULT_SEED})
         return GymEnvironment(gym_id, **{specs[k].arg: v for k, v in options.items()}, **bounds)
 
+    def _set_max_steps(self, value: int) -> None:
+        self.max_steps = self._default_cap if value == -1 else value
+
+    def _set_resend_period(self, value: float) -> None:
+        self.resend_period = value
+        self._resend_timer.cancel()
+        if value:
+            self._resend_timer.timer_period_ns = int(value * 1e9)
+            self._resend_timer.reset()
+
+    def _publisher(self, msg_type: type, topic: str, depth: int) -> Publisher:
+        """Return a transient-local publisher that counts the subscriptions it matched."""
+
+        def on_matched(info: Any) -> None:
+            self._matched[topic] = info.total_count
+
+        return self.create_publisher(
+            msg_type, topic, latched_qos(depth),
+            event_callbacks=PublisherEventCallbacks(matched=on_matched),
+        )
+
+    def _announce(self) -> None:
+        """Publish the description and every seed experience."""
+        self._sent[DESCRIPTION_TOPIC] = self._matched[DESCRIPTION_TOPIC]
+        self._description_pub.publish(description_to_msg(self.env.description))
+        self._sent[SEED_TOPIC] = self._matched[SEED_TOPIC]
+        for exp in self.seeds:
+            self._seed_pub.publish(experience_to_msg(exp))
+
     def _publish_state(self, reward: float) -> None:
+        self._reward = reward
+        self._sent[STATE_REWARD_TOPIC] = self._matched[STATE_REWARD_TOPIC]
         self._state_pub.publish(
             state_reward_to_msg(self.env.sensation(), reward, self.env.terminal())
         )
 
+    def _on_resend(self) -> None:
+        """Re-send on each topic that matched a new subscription since it last published.
+
+        A volatile subscription (the agent node's) gets nothing published before it
+        matched; so a late or restarted agent gets the description, the seeds and the
+        state it waits for.
+        """
+        late = [t for t in self._matched if self._matched[t] > self._sent[t]]
+        if not late:
+            return
+        self.get_logger().info(f"a new subscriber of {', '.join(late)}: re-sending")
+        if DESCRIPTION_TOPIC in late or SEED_TOPIC in late:
+            self._announce()
+        if STATE_REWARD_TOPIC in late:
+            self._publish_state(self._reward)
+
     def _on_action(self, msg: RLAction) -> None:
+        if self.max_steps and self.steps >= self.max_steps and not self.env.terminal():
+            self.get_logger().warning(
+                f"episode capped at max_steps {self.max_steps} actions: action "
+                f"{msg.action} starts a new episode instead (give the agent node the same "
+                "max_steps)"
+            )
+            self._reset()
+            return
         try:
             reward = self.env.apply(msg.action)
         except InvalidActionError as exc:
             self.get_logger().error(f"rejected action {msg.action}: {exc}")
             return
+        self.steps += 1
         self._publish_state(reward)
         self.get_logger().debug(f"action {msg.action} -> reward {reward}")
 
@@ -178,8 +272,24 @@ class EnvNode(Node):
             f"episode {msg.episode_number} ended: reward {msg.episode_reward:g} "
             f"in {msg.number_actions} actions; resetting"
         )
+        self._reset()
+
+    def _reset(self) -> None:
         self.env.reset()
+        self.steps = 0
         self._publish_state(0.0)
+
+
+def check_max_steps(value: int) -> None:
+    """Raise ValueError unless ``value`` is a valid ``max_steps`` (>= -1)."""
+    if value < -1:
+        raise ValueError(f"max_steps must be >= -1, got {value}")
+
+
+def check_resend_period(value: float) -> None:
+    """Raise ValueError unless ``value`` is a valid ``resend_period`` (>= 0)."""
+    if value < 0:
+        raise ValueError(f"resend_period must be >= 0, got {value}")
 
 
 def main(args: list[str] | None = None) -> None:

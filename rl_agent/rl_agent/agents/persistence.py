@@ -1,0 +1,276 @@
+"""A save directory for an agent that must survive a crash: experience log plus snapshots.
+
+The directory holds three kinds of file:
+
+- ``run.json``: the agent's name, options (its seed included) and the environment's
+  description, written once. Reopening the directory with anything else is refused.
+- ``experiences.log``: every experience the agent learned from (the environment's seeds
+  and each step), appended as it happens and flushed and fsync'd per record, so that a
+  ``kill -9`` loses at most the record being written. A record that is cut short or fails
+  its CRC-32 (the crash's) is dropped when the log is opened.
+- ``agent-K.npz``: the learned state (:meth:`rl_common.Agent.save`) after the first K
+  records of the log, replaced atomically (write, fsync, rename) by each save.
+
+:meth:`SaveDirectory.restore` rebuilds a fresh agent of the same options: it loads the
+newest snapshot, if the agent can save and load, and replays the records after it with
+:meth:`rl_common.Agent.seed_with`; without a snapshot it replays the whole log.
+
+Record layout (little endian): flags ``u1`` (bit 0 terminal, bit 1 seed), action ``i4``,
+reward ``f8``, state ``f8 x n``, next state ``f8 x n``, then ``u4`` CRC-32 of the bytes
+before it; the file starts with the 8-byte magic ``TXPLOG01`` and ``u4`` n.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import struct
+import zlib
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any, NamedTuple
+
+import numpy as np
+
+from rl_common import Agent, EnvDescription, Experience
+
+#: The ``format`` and ``version`` of ``run.json``.
+FORMAT, VERSION = "texplore-save-directory", 1
+MAGIC = b"TXPLOG01"
+_HEAD = struct.Struct("<8sI")
+_FIXED = struct.Struct("<Bid")
+_CRC = struct.Struct("<I")
+TERMINAL, SEED = 1, 2
+_SNAPSHOT = re.compile(r"agent-(\d+)\.npz")
+
+
+def describe_run(name: str, options: Mapping[str, Any], description: EnvDescription) -> dict:
+    """Return the JSON-ready identity of a run: agent name, options, environment."""
+    d = description
+    return {
+        "format": FORMAT,
+        "version": VERSION,
+        "agent": name,
+        "options": dict(sorted(options.items())),
+        "environment": {
+            "title": d.title,
+            "num_actions": d.num_actions,
+            "min_state": d.min_state.tolist(),
+            "max_state": d.max_state.tolist(),
+            "max_reward": d.max_reward,
+            "reward_range": d.reward_range,
+            "episodic": d.episodic,
+            "stochastic": d.stochastic,
+        },
+    }
+
+
+def _differences(
+    saved: Mapping[str, Any], wanted: Mapping[str, Any], prefix: str = ""
+) -> list[str]:
+    """Return ``key: saved -> wanted`` for every leaf that differs between the two."""
+    out = []
+    for key in sorted(set(saved) | set(wanted)):
+        a, b = saved.get(key), wanted.get(key)
+        if isinstance(a, dict) and isinstance(b, dict):
+            out += _differences(a, b, f"{prefix}{key}.")
+        elif a != b:
+            out.append(f"{prefix}{key}: {a!r} -> {b!r}")
+    return out
+
+
+def _fsync_dir(path: Path) -> None:
+    fd = os.open(path, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
+def _write_atomically(path: Path, data: bytes) -> None:
+    tmp = path.with_name(path.name + ".tmp")
+    with open(tmp, "wb") as handle:
+        handle.write(data)
+        handle.flush()
+        os.fsync(handle.fileno())
+    os.replace(tmp, path)
+    _fsync_dir(path.parent)
+
+
+class Restored(NamedTuple):
+    """What :meth:`SaveDirectory.restore` gave the agent.
+
+    Attributes:
+        snapshot: the number of log records the loaded snapshot covered (0 when none
+            was loaded).
+        replayed: records replayed after it.
+        seeds: the seed experiences of the log, in order.
+    """
+
+    snapshot: int
+    replayed: int
+    seeds: list[Experience]
+
+
+class SaveDirectory:
+    """The save directory of one run; open it when the agent is built.
+
+    Args:
+        path: the directory (created if missing).
+        name: the agent's registry name.
+        options: the agent's options, its seed included (JSON-ready scalars).
+        description: the environment the agent acts in.
+
+    Raises:
+        ValueError: if the directory belongs to another run (the message lists what
+            differs), or its files are not such files.
+        OSError: if the directory cannot be created or written.
+    """
+
+    def __init__(
+        self,
+        path: str | Path,
+        name: str,
+        options: Mapping[str, Any],
+        description: EnvDescription,
+    ) -> None:
+        self.path = Path(path)
+        self.path.mkdir(parents=True, exist_ok=True)
+        self.num_features = description.num_states
+        self.num_actions = description.num_actions
+        run = describe_run(name, options, description)
+        meta = self.path / "run.json"
+        if meta.exists():
+            try:
+                saved = json.loads(meta.read_text())
+            except json.JSONDecodeError as exc:
+                raise ValueError(f"{str(meta)!r} is not JSON: {exc}") from None
+            ok = isinstance(saved, dict)
+            diff = _differences(saved, json.loads(json.dumps(run))) if ok else []
+            if not ok or diff:
+                raise ValueError(
+                    f"save_path {str(self.path)!r} holds another run ("
+                    + ("; ".join(diff) if diff else "not a run.json object")
+                    + "): use another save_path or delete it"
+                )
+        else:
+            _write_atomically(meta, json.dumps(run, indent=1).encode())
+        self._record = struct.Struct(f"<Bid{self.num_features}d{self.num_features}d")
+        self.records = self._read_log()
+        self._log = open(self.path / "experiences.log", "ab")  # noqa: SIM115 (kept open)
+        if self._log.tell() == 0:
+            self._write(_HEAD.pack(MAGIC, self.num_features))
+
+    def _read_log(self) -> list[tuple[Experience, bool]]:
+        """Return the log's valid records ``(experience, is_seed)``; cut a torn tail off."""
+        log = self.path / "experiences.log"
+        if not log.exists():
+            return []
+        data = log.read_bytes()
+        if len(data) < _HEAD.size:
+            log.write_bytes(b"")  # crashed while writing the header
+            return []
+        magic, features = _HEAD.unpack_from(data)
+        if magic != MAGIC or features != self.num_features:
+            raise ValueError(
+                f"{str(log)!r} is not an experience log of {self.num_features} features"
+            )
+        size = self._record.size + _CRC.size
+        records, offset, n = [], _HEAD.size, self.num_features
+        while offset + size <= len(data):
+            body = data[offset : offset + self._record.size]
+            (crc,) = _CRC.unpack_from(data, offset + self._record.size)
+            if zlib.crc32(body) != crc:
+                break
+            flags, action, reward, *values = self._record.unpack(body)
+            experience = Experience(
+                np.array(values[:n]), action, reward, np.array(values[n:]), bool(flags & TERMINAL)
+            )
+            records.append((experience, bool(flags & SEED)))
+            offset += size
+        if offset != len(data):
+            with open(log, "r+b") as handle:
+                handle.truncate(offset)
+                os.fsync(handle.fileno())
+        return records
+
+    def _write(self, data: bytes) -> None:
+        self._log.write(data)
+        self._log.flush()
+        os.fsync(self._log.fileno())
+
+    def append(self, experience: Experience, seed: bool = False) -> None:
+        """Append ``experience`` (a seed, if ``seed``) to the log, on disk when this returns.
+
+        Raises:
+            ValueError: if its sizes or action do not fit the environment.
+        """
+        e = experience
+        if e.state.size != self.num_features or e.next_state.size != self.num_features:
+            raise ValueError(f"an experience needs {self.num_features} features per state")
+        if not 0 <= e.action < self.num_actions:
+            raise ValueError(f"action {e.action} is out of range [0, {self.num_actions})")
+        flags = (TERMINAL if e.terminal else 0) | (SEED if seed else 0)
+        body = self._record.pack(flags, e.action, e.reward, *e.state, *e.next_state)
+        self._write(body + _CRC.pack(zlib.crc32(body)))
+        self.records.append((e, seed))
+
+    def snapshots(self) -> list[tuple[int, Path]]:
+        """Return ``(records covered, file)`` of every snapshot, newest last."""
+        found = []
+        for path in self.path.iterdir():
+            match = _SNAPSHOT.fullmatch(path.name)
+            if match:
+                found.append((int(match.group(1)), path))
+        return sorted(found)
+
+    def save(self, agent: Agent) -> bool:
+        """Write ``agent``'s learned state as the snapshot of the log so far.
+
+        Returns:
+            True if written, False if the agent has no learned state to save.
+        """
+        count = len(self.records)
+        target = self.path / f"agent-{count}.npz"
+        tmp = self.path / f"agent-{count}.npz.tmp"
+        try:
+            agent.save(tmp)
+        except NotImplementedError:
+            return False
+        with open(tmp, "rb") as handle:
+            os.fsync(handle.fileno())
+        os.replace(tmp, target)
+        _fsync_dir(self.path)
+        for covered, path in self.snapshots():
+            if covered != count:
+                path.unlink()
+        return True
+
+    def restore(self, agent: Agent) -> Restored:
+        """Bring the fresh ``agent`` to where the log ends: snapshot, then the records after it.
+
+        A snapshot that covers more records than the log holds (its log lost) or that the
+        agent cannot load is skipped; the whole log is replayed instead.
+
+        Raises:
+            ValueError: if the agent rejects a snapshot it should be able to load.
+        """
+        start = 0
+        for covered, path in reversed(self.snapshots()):
+            if covered > len(self.records):
+                continue
+            try:
+                agent.load(path)
+            except NotImplementedError:
+                break
+            start = covered
+            break
+        rest = [e for e, _ in self.records[start:]]
+        if rest:
+            agent.seed_with(rest)
+        return Restored(start, len(rest), [e for e, seed in self.records if seed])
+
+    def close(self) -> None:
+        """Close the log (every record is already on disk)."""
+        self._log.close()
