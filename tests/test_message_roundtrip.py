@@ -31,17 +31,18 @@ def test_state_action_round_trip_between_processes():
         got.set()
 
     pub = node.create_publisher(RLStateReward, STATE_REWARD_TOPIC, stream_qos(100))
-    node.create_subscription(RLAction, ACTION_TOPIC, on_action, stream_qos(100))
+    sub = node.create_subscription(RLAction, ACTION_TOPIC, on_action, stream_qos(100))
     executor = SingleThreadedExecutor()
     executor.add_node(node)
     try:
         with NodeProcess([sys.executable, str(HELPERS / "replier.py"), str(N)]) as replier:
             replier.wait_for("replier ready")
+            # both directions matched: our writer has the replier's reader (a volatile
+            # writer sends only to readers it matched), our reader has the replier's writer
             deadline = time.monotonic() + 20
-            while pub.get_subscription_count() == 0 or node.count_publishers(ACTION_TOPIC) == 0:
+            while pub.get_subscription_count() == 0 or sub.get_publisher_count() == 0:
                 assert time.monotonic() < deadline, "the processes did not discover each other"
                 executor.spin_once(timeout_sec=0.05)
-            time.sleep(0.2)  # let the replier's subscription match ours too
             expected = []
             for i in range(N):
                 terminal = i % 50 == 49

@@ -387,6 +387,7 @@ class AgentNode(Node):
         pending, self._pending_seeds = self._pending_seeds, []
         for seed in pending:
             self._take_seed(seed)
+        self._pending_seeds = []
         if self._pending_state is not None:
             state, self._pending_state = self._pending_state, None
             self._on_state(state)
@@ -433,6 +434,8 @@ class AgentNode(Node):
             why = f"action {e.action} is out of range [0, {d.num_actions})"
         if why:
             self.get_logger().error(f"ignored a seed experience: {why}")
+            if e.state.size != d.num_states and len(self._pending_seeds) < SEED_QUEUE_DEPTH:
+                self._pending_seeds.append(e)  # maybe another env's, for its description
             return
         key = _seed_key(e)
         if key in self._seen_seeds:

@@ -1,0 +1,258 @@
+"""The agent node against what a real robot setup throws at it: bridges, bad messages, crashes,
+restarts, run-time parameters, signals; and its results against the experiment runner's."""
+
+import math
+import os
+import re
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+import rclpy
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.parameter import Parameter
+from rclpy.parameter_client import AsyncParameterClient
+
+from conftest import WS_ROOT
+from rl_common import EnvDescription
+from rl_common.ros import (
+    DESCRIPTION_TOPIC,
+    SEED_TOPIC,
+    STATE_REWARD_TOPIC,
+    description_to_msg,
+    stream_qos,
+)
+from rl_common.testing import NodeProcess, executable
+from rl_experiment.config import ExperimentConfig
+from rl_experiment.runner import trial
+from rl_msgs.msg import RLEnvDescription, RLEnvSeedExperience, RLStateReward
+
+ENV = executable("rl_env", "env")
+AGENT = executable("rl_agent", "agent")
+BRIDGE = WS_ROOT / "docs" / "examples" / "bridge.py"
+EPISODE = r"Episode (\d+) reward: (-?[\d.]+) \((\d+) actions\)"
+
+
+def ros_args(**params):
+    args = ["--ros-args"]
+    for key, value in params.items():
+        args += ["-p", f"{key}:={value}"]
+    return args
+
+
+def episodes_seen(proc):
+    return len(re.findall(EPISODE, proc.output))
+
+
+def still_serving(agent, env, timeout=30):
+    """Wait for one more episode of the pair: both nodes are up and talking."""
+    seen = episodes_seen(agent)
+    agent.wait_for(EPISODE, timeout=timeout, count=seen + 1)
+    assert agent.proc.poll() is None and env.proc.poll() is None
+
+
+class Injector:
+    """A third node in the test process that publishes whatever a test wants."""
+
+    def __init__(self):
+        rclpy.init()
+        self.node = rclpy.create_node("injector")
+        self.executor = SingleThreadedExecutor()
+        self.executor.add_node(self.node)
+
+    def publish(self, msg_type, topic, msg):
+        pub = self.node.create_publisher(msg_type, topic, stream_qos(10))
+        self.spin_until(lambda: pub.get_subscription_count() > 0)
+        pub.publish(msg)
+        self.spin(0.2)
+        self.node.destroy_publisher(pub)
+
+    def spin(self, seconds):
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            self.executor.spin_once(timeout_sec=0.02)
+
+    def spin_until(self, done, timeout=20.0):
+        end = time.monotonic() + timeout
+        while not done():
+            assert time.monotonic() < end, "timed out"
+            self.executor.spin_once(timeout_sec=0.02)
+
+    def set_parameters(self, node_name, **values):
+        client = AsyncParameterClient(self.node, node_name)
+        self.spin_until(lambda: client.wait_for_services(timeout_sec=0.0))
+        future = client.set_parameters([Parameter(k, value=v) for k, v in values.items()])
+        self.spin_until(future.done)
+        return future.result().results
+
+    def close(self):
+        self.executor.shutdown()
+        self.node.destroy_node()
+        rclpy.try_shutdown()
+
+
+@pytest.fixture
+def injector():
+    made = Injector()
+    yield made
+    made.close()
+
+
+def test_a_default_qos_bridge_that_publishes_only_states_gets_actions():
+    description = ros_args(agent="qlearner", seed=1, num_actions=2, max_reward=10.0,
+                           reward_range=11.0, stochastic="false", title="corridor")
+    description += ["-p", "min_state:=[0.0]", "-p", "max_state:=[7.0]"]
+    with NodeProcess([AGENT, *description]) as agent:
+        agent.wait_for("environment 'corridor': 2 actions, 1 features", timeout=60)
+        with NodeProcess([sys.executable, str(BRIDGE), "--episodes", "3"]) as bridge:
+            assert bridge.wait(60) == 0, bridge.output + agent.output
+    assert len(re.findall(r"bridge: episode \d+ ended after \d+ actions", bridge.output)) == 3
+    assert [int(m[0]) for m in re.findall(EPISODE, agent.output)][:3] == [1, 2, 3]
+
+
+def test_bad_messages_are_rejected_and_the_pair_goes_on(injector):
+    with NodeProcess([ENV, *ros_args(env="taxi", seed=2, max_steps=40)]) as env:
+        env.wait_for("serving 'Taxi'")
+        agent_args = ros_args(agent="random", seed=2, max_steps=40)
+        with NodeProcess([AGENT, *agent_args]) as agent:
+            still_serving(agent, env, timeout=60)
+            four = [1.0, 1.0, 0.0, 1.0]
+            bad = [
+                (RLEnvSeedExperience, SEED_TOPIC,
+                 RLEnvSeedExperience(from_state=[1.0, 1.0, 0.0], action=0, to_state=[1.0] * 3),
+                 "ignored a seed experience: 3 features; the environment has 4"),
+                (RLEnvSeedExperience, SEED_TOPIC,
+                 RLEnvSeedExperience(from_state=four, action=7, to_state=four),
+                 r"ignored a seed experience: action 7 is out of range \[0, 6\)"),
+                (RLEnvSeedExperience, SEED_TOPIC,
+                 RLEnvSeedExperience(from_state=four, action=0, to_state=four, reward=math.nan),
+                 "ignored an invalid seed experience: reward must be finite"),
+                (RLStateReward, STATE_REWARD_TOPIC, RLStateReward(state=[3e38, 1.0, 0.0, 1.0]),
+                 r"ignored a state message: feature 0 is 3e\+38, outside \[0, 4\]"),
+                (RLStateReward, STATE_REWARD_TOPIC, RLStateReward(state=four, reward=3e38),
+                 r"ignored a state message: reward 3e\+38 is outside \[-10, 20\]"),
+                (RLStateReward, STATE_REWARD_TOPIC, RLStateReward(state=[1.0, 2.0]),
+                 "ignored a state message: 2 features; the environment has 4"),
+                (RLStateReward, STATE_REWARD_TOPIC, RLStateReward(state=[math.inf] * 4),
+                 "ignored an invalid state message"),
+                (RLEnvDescription, DESCRIPTION_TOPIC,
+                 description_to_msg(EnvDescription(3, [0.0] * 3, [1.0] * 3, 1.0, 1.0, True,
+                                                   False, "intruder")),
+                 r"refused a different description \('intruder': 3 actions, 3 features\) "
+                 r"while serving 'Taxi'"),
+            ]
+            for msg_type, topic, msg, line in bad:
+                injector.publish(msg_type, topic, msg)
+                agent.wait_for(line)
+                still_serving(agent, env)
+            # run-time parameters: applied, or refused with a reason
+            (result,) = injector.set_parameters("rl_agent", agent="qlearner")
+            assert not result.successful and "read-only" in result.reason
+            (result,) = injector.set_parameters("rl_agent", episodes=-1)
+            assert not result.successful and result.reason == "episodes must be >= 0, got -1"
+            (result,) = injector.set_parameters("rl_env", env="fuelworld")
+            assert not result.successful and "read-only" in result.reason
+            (result,) = injector.set_parameters("rl_env", max_steps=-2)
+            assert not result.successful and "max_steps must be >= -1" in result.reason
+            (result,) = injector.set_parameters("rl_agent", episodes=episodes_seen(agent) + 2)
+            assert result.successful
+            assert agent.wait(60) == 0, agent.output
+    assert re.search(r"finished \d+ episodes", agent.output)
+    assert "refused" not in env.output and "Traceback" not in agent.output + env.output
+
+
+def test_kill_9_then_a_restart_resumes_from_the_log(tmp_path):
+    save = tmp_path / "save"
+    params = dict(agent="qlearner", seed=4, max_steps=30, save_path=str(save),
+                  save_period=1.0)
+    with NodeProcess([ENV, *ros_args(env="taxi", seed=4, max_steps=30)]) as env:
+        env.wait_for("serving 'Taxi'")
+        with NodeProcess([AGENT, *ros_args(**params)]) as agent:
+            agent.wait_for(r"saved the agent after [1-9]\d* experiences", timeout=60)
+            agent.wait_for(EPISODE, count=3, timeout=60)
+            agent.proc.kill()
+            agent.wait(10)
+        # whole records in the log (header 12 bytes; a taxi record 81): a torn one is dropped
+        logged = ((save / "experiences.log").stat().st_size - 12) // 81
+        with NodeProcess([AGENT, *ros_args(**params)]) as again:
+            line = again.wait_for(r"resumed from .*: snapshot of \d+ experiences, \d+ "
+                                  r"replayed from the log", timeout=60)[0]
+            still_serving(again, env, timeout=60)
+            again.proc.send_signal(signal.SIGINT)
+            assert again.wait(30) == 0
+        snapshot, replayed = map(int, re.findall(r"(\d+) (?:experiences|replayed)", line))
+        assert snapshot > 0 and snapshot + replayed == logged >= 30 * 3
+        # the same directory with other options is refused, with what differs
+        with NodeProcess([AGENT, *ros_args(**{**params, "alpha": 0.5})]) as other:
+            assert other.wait(60) == 2
+        assert "holds another run (options.alpha: 0.3 -> 0.5)" in other.output, other.output
+
+
+
+def test_results_over_ros_equal_the_runners():
+    # Q-learning is deterministic for a seed; the runner caps a taxi episode at 1000 actions
+    seed, count = 3, 3
+    runner = [(e.reward, e.steps)
+              for e in trial(ExperimentConfig(agent="qlearner", env="taxi", nepisodes=count),
+                             seed)]
+    with NodeProcess([ENV, *ros_args(env="taxi", seed=seed)]) as env:
+        env.wait_for("serving 'Taxi'.*episodes capped at 1000 actions")
+        agent_args = ros_args(agent="qlearner", seed=seed, episodes=count, max_steps=1000)
+        with NodeProcess([AGENT, *agent_args]) as agent:
+            assert agent.wait(120) == 0, agent.output
+    over_ros = [(float(r), int(n)) for _, r, n in re.findall(EPISODE, agent.output)]
+    assert over_ros == runner
+
+
+def test_a_restarted_env_keeps_the_agent_and_another_env_is_taken_when_the_first_is_gone():
+    agent_args = ros_args(agent="random", seed=5, max_steps=30, env_timeout=1.0)
+    taxi = [ENV, *ros_args(env="taxi", seed=5, max_steps=30)]
+    with NodeProcess([AGENT, *agent_args]) as agent:
+        with NodeProcess(taxi) as env:
+            agent.wait_for("environment 'Taxi'.*ready", timeout=60)
+            still_serving(agent, env)
+            assert env.stop() == 0
+        with NodeProcess(taxi) as env:  # the same description: the agent is kept
+            still_serving(agent, env, timeout=60)
+            assert env.stop() == 0
+        assert len(re.findall("agent 'random' ready", agent.output)) == 1
+        fuel = [ENV, *ros_args(env="fuelworld", seed=5, max_steps=30)]
+        with NodeProcess(fuel) as env:  # another environment, once the taxi is silent
+            agent.wait_for("environment 'Fuel World.*': 8 actions, 3 features", timeout=60)
+            still_serving(agent, env, timeout=60)
+    assert "Traceback" not in agent.output
+
+
+def test_sigint_to_a_launch_like_process_group_ends_every_node_with_0(tmp_path):
+    # ros2 launch: Ctrl-C reaches the whole process group, then launch signals each node
+    logs = [tmp_path / "env.log", tmp_path / "agent.log"]
+    commands = [[ENV, *ros_args(env="taxi", max_steps=50)],
+                [AGENT, *ros_args(agent="qlearner", max_steps=50)]]
+    procs = []
+    for command, log in zip(commands, logs, strict=True):
+        group = procs[0].pid if procs else 0
+        with open(log, "w") as out:
+            procs.append(subprocess.Popen(command, stdout=out, stderr=subprocess.STDOUT,
+                                          stdin=subprocess.DEVNULL, process_group=group,
+                                          env={**os.environ, "PYTHONUNBUFFERED": "1"}))
+    try:
+        deadline = time.monotonic() + 90
+        while not re.search(EPISODE, logs[1].read_text()):
+            assert time.monotonic() < deadline, logs[1].read_text()
+            time.sleep(0.2)
+        os.killpg(procs[0].pid, signal.SIGINT)
+        for proc in procs:
+            proc.send_signal(signal.SIGINT)
+        codes = [proc.wait(30) for proc in procs]
+    finally:
+        for proc in procs:
+            if proc.poll() is None:
+                proc.kill()
+                proc.wait()
+    outputs = [log.read_text() for log in logs]
+    assert codes == [0, 0], outputs
+    for output in outputs:
+        for sign in ("terminate called", "Traceback", "KeyboardInterrupt", "Failed to publish"):
+            assert sign not in output, output
