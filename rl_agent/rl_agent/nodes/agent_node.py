@@ -466,21 +466,24 @@ class AgentNode(Node):
                 self.get_logger().warning("the start state is terminal; asking for a reset")
                 self._info_pub.publish(experiment_info_to_msg(self.episode, 0.0, 0))
                 return
-            action = self.agent.first_action(state)
+            self._act(state, self.agent.first_action(state))
+            return
+        self.episode_reward += reward
+        experience = Experience(self._prev_state, self._prev_action, reward, state, terminal)
+        if terminal:
+            self.agent.last_action(reward)
+            self._end_episode()
         else:
-            self.episode_reward += reward
-            if self.store is not None:
-                self.store.append(
-                    Experience(self._prev_state, self._prev_action, reward, state, terminal)
-                )
-            if terminal:
-                self.agent.last_action(reward)
-                self._end_episode()
-                return
             action = self.agent.next_action(reward, state)
             if self.episode_cap and self.actions >= self.episode_cap:
                 self._end_episode()  # learnt; the action is not taken, as in the runner
-                return
+            else:
+                self._act(state, action)
+        if self.store is not None:  # after the answer: the fsync is not in its latency
+            self.store.append(experience)
+
+    def _act(self, state: np.ndarray, action: int) -> None:
+        """Publish ``action`` for ``state``, unless the steps budget is spent (then stop)."""
         if self.max_steps and self.total_actions >= self.max_steps:
             self.get_logger().info(
                 f"stopped after {self.total_actions} actions (steps); episode {self.episode} "
