@@ -1,4 +1,4 @@
-"""The real-time architecture: threads' lifecycle, errors, deadlines, model swaps, learning."""
+"""The real-time architecture: threads' lifecycle, errors, deadlines, model swaps, seeding."""
 
 import threading
 import time
@@ -12,12 +12,20 @@ from rl_agent.models.factored import FactoredModel
 from rl_agent.planners.uct import UCT
 from rl_agent.realtime import RealTimePlanner, Worker, WorkerError
 from rl_common import Experience
+from rl_env import make
+
+THREADS = ("model learning", "planning")
 
 
 def chain_agent(**options):
     options = {"model": "c45tree", "planner": "paralleluct", "rollouts": 50, "seed": 3,
                **options}
     return ModelBasedAgent(CHAIN, **options)
+
+
+def background_threads():
+    """Return the names of the live real-time threads."""
+    return sorted(t.name for t in threading.enumerate() if t.name in THREADS)
 
 
 def test_worker_raises_its_error_in_the_caller_and_stops():
@@ -31,6 +39,17 @@ def test_worker_raises_its_error_in_the_caller_and_stops():
     with pytest.raises(WorkerError, match="boom") as info:
         worker.check()
     assert isinstance(info.value.__cause__, ZeroDivisionError)
+
+
+def test_threads_start_with_the_agent_and_are_joined_by_close():
+    assert background_threads() == []
+    agent = chain_agent()
+    workers = agent._realtime._workers  # noqa: SLF001
+    assert background_threads() == sorted(THREADS)
+    assert all(w.alive for w in workers)
+    agent.close()
+    assert not any(w.alive for w in workers)
+    assert background_threads() == []
 
 
 def test_no_thread_outlives_its_agent_over_100_cycles():
@@ -48,41 +67,124 @@ def test_paralleluct_learns_the_chain():
     assert steps[-1] == 4, steps  # the shortest path: right, four times
 
 
-class SlowModel(FactoredModel):
-    """A factored model whose updates take ``delay`` seconds (or raise, if told to)."""
+def taxi_actions(planner, seed, steps=40):
+    """Return the actions of a texplore agent in ``steps`` steps of stochastic Taxi."""
+    env = make("taxi", seed=0)
+    agent = ModelBasedAgent(env.description, planner=planner, rollouts=30, seed=seed)
+    try:
+        agent.seed_with(env.seed_experiences())
+        env.reset()
+        actions = [agent.first_action(env.sensation())]
+        for _ in range(steps):
+            reward = env.apply(actions[-1])
+            if env.terminal():
+                agent.last_action(reward)
+                env.reset()
+                actions.append(agent.first_action(env.sensation()))
+            else:
+                actions.append(agent.next_action(reward, env.sensation()))
+        return actions
+    finally:
+        agent.close()
 
-    delay = 0.0
+
+def test_the_rollouts_mode_is_reproducible_and_acts_as_the_sequential_agent():
+    actions = taxi_actions("paralleluct", seed=3)
+    assert taxi_actions("paralleluct", seed=3) == actions
+    # the same streams, the same work in the same order as the sequential agent
+    assert taxi_actions("uct", seed=3) == actions
+    assert taxi_actions("paralleluct", seed=4) != actions
+
+
+def test_model_planner_and_acting_draw_from_separate_streams():
+    agent = chain_agent()
+    try:
+        streams = [agent.rng, agent.model.rng, agent.planner.rng]
+        assert len({id(s) for s in streams}) == 3
+        firsts = [s.bit_generator.seed_seq for s in streams]
+        assert len({f.spawn_key for f in firsts}) == 3
+        assert {f.entropy for f in firsts} == {3}  # all children of the agent's seed
+    finally:
+        agent.close()
+
+
+class SlowModel(FactoredModel):
+    """A factored model whose updates can block, spin or raise, counting what they did.
+
+    ``hold``: each update busy-waits (holding the GIL between the interpreter's switches)
+    until ``release`` is set. ``fail``: each update raises. ``packs``: the packed model and
+    copies of its arrays after each update that changed the model, by generation.
+    """
+
+    hold = False
     fail = False
 
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        self.started = threading.Event()
+        self.release = threading.Event()
+        self.finished = 0
+        self.packs = {}
+
     def update(self, experiences, histories=None):
+        self.started.set()
         if self.fail:
             raise RuntimeError("the learner broke")
-        time.sleep(self.delay)
-        return super().update(experiences, histories)
+        while self.hold and not self.release.is_set():
+            pass
+        changed = super().update(experiences, histories)
+        if changed:
+            packed = self.packed
+            self.packs[self.generation] = (packed, packed.ints.copy(), packed.floats.copy())
+        self.finished += 1
+        return changed
 
 
-def realtime(model, **options):
-    planner = UCT(CHAIN.num_actions, max_time=None, seed=1)
+class RecordingUCT(UCT):
+    """A UCT that keeps every snapshot it is given (with copies of its arrays then)."""
+
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        self.taken = []
+
+    def plan_on_packed(self, packed):
+        if packed is not None:
+            self.taken.append((packed, packed.ints.copy(), packed.floats.copy()))
+        super().plan_on_packed(packed)
+
+
+class FailingUCT(UCT):
+    def search(self, state, history, rollouts):
+        raise FloatingPointError("the planner broke")
+
+
+def realtime(model, planner_class=UCT, **options):
+    planner = planner_class(CHAIN.num_actions, max_time=None, seed=1)
     planner.set_model(model)
     return RealTimePlanner(model, planner, **options)
 
 
-def test_the_deadline_holds_while_a_slow_model_update_runs():
+def chain_experience(s):
+    return Experience([float(s)], 1, float(s == 3), [float(s + 1)], s == 3)
+
+
+@pytest.mark.parametrize("wait", [True, False])
+def test_actions_keep_coming_while_a_slow_model_update_runs(wait):
     model = SlowModel(CHAIN, seed=1)
-    model.delay = 2.0
-    rt = realtime(model, period=0.05)
+    model.hold = True
+    rt = realtime(model, period=0.01, wait=wait)
     try:
-        rt.submit([Experience([0.0], 1, 0.0, [1.0], False)], [()])
-        time.sleep(0.05)  # the update is under way
-        late = []
-        for _ in range(5):
-            start = time.perf_counter()
-            rt.act(np.array([0.0]), (), start)
-            late.append(time.perf_counter() - start - 0.05)
-        assert rt.stats.updates == 0  # still training
-        # generous: the update alone would make each action 2 s late
-        assert max(late) < 0.5, late
+        rt.submit([chain_experience(0)], [()])
+        assert model.started.wait(30)
+        for _ in range(20):
+            rt.act(np.array([0.0]), (), time.perf_counter())
+            assert model.finished == 0  # this action came while the update was under way
+        assert rt.stats.updates == 0
+        model.release.set()
+        rt.drain()
+        assert model.finished == 1 and rt.stats.updates == 1
     finally:
+        model.release.set()
         rt.close()
 
 
@@ -91,32 +193,102 @@ def test_an_error_in_the_model_thread_stops_the_agent_with_it():
     model.fail = True
     rt = realtime(model, period=0.01)
     try:
-        rt.submit([Experience([0.0], 1, 0.0, [1.0], False)], [()])
+        rt.submit([chain_experience(0)], [()])
         with pytest.raises(WorkerError, match="the learner broke"):
-            for _ in range(200):
+            for _ in range(1000):
                 rt.act(np.array([0.0]), (), time.perf_counter())
+        assert background_threads() == []  # the planning thread was stopped too
+        with pytest.raises(WorkerError, match="the learner broke"):
+            rt.submit([chain_experience(1)], [()])
     finally:
         rt.close()
 
 
-def test_the_planner_plans_on_published_snapshots_only():
-    model = FactoredModel(CHAIN, seed=1)
-    rt = realtime(model, period=0.01, rollouts=20)
+def test_an_error_in_the_planning_thread_reaches_the_acting_thread():
+    rt = realtime(FactoredModel(CHAIN, seed=1), FailingUCT, period=0.01)
     try:
-        for s in range(4):
-            rt.submit([Experience([float(s)], 1, float(s == 3), [float(s + 1)], s == 3)], [()])
-        rt.drain()
-        rt.act(np.array([0.0]), (), time.perf_counter())  # the planner takes the new model
-        published = rt.planner._snapshot  # noqa: SLF001
-        assert published is model.packed  # the model thread's packed arrays, not a copy
-        assert rt.stats.changes >= 1 and rt.stats.rollouts >= 20
+        with pytest.raises(WorkerError, match="the planner broke") as info:
+            for _ in range(1000):
+                rt.act(np.array([0.0]), (), time.perf_counter())
+        assert isinstance(info.value.__cause__, FloatingPointError)
+        assert background_threads() == []
     finally:
         rt.close()
+
+
+def test_the_planner_only_sees_complete_read_only_snapshots():
+    model = SlowModel(CHAIN, seed=1)
+    rt = realtime(model, RecordingUCT, period=0.002, wait=False)
+    try:
+        rng = np.random.default_rng(0)
+        for step in range(300):  # training and planning race each other
+            s = int(rng.integers(4))
+            rt.submit([chain_experience(s)], [()])
+            rt.act(np.array([float(s)]), (), time.perf_counter())
+            if step % 50 == 0:
+                rt.drain()
+        rt.drain()
+        rt.act(np.array([0.0]), (), time.perf_counter())
+        time.sleep(0.05)
+        rt.act(np.array([0.0]), (), time.perf_counter())
+    finally:
+        rt.close()
+    taken = rt.planner.taken
+    generations = [packed.generation for packed, _, _ in taken]
+    assert len(taken) >= 2 and generations == sorted(set(generations))
+    for packed, ints, floats in taken:
+        # the model thread's own pack of that generation (no copy), unchanged since
+        built, built_ints, built_floats = model.packs[packed.generation]
+        assert packed is built
+        assert np.array_equal(packed.ints, built_ints) and np.array_equal(ints, built_ints)
+        assert np.array_equal(packed.floats, built_floats)
+        assert np.array_equal(floats, built_floats)
+        views = [a for a in packed.views if isinstance(a, np.ndarray)]
+        assert not any(a.flags.writeable for a in [packed.ints, packed.floats, *views])
 
 
 def test_immediate_mode_answers_without_waiting_for_the_period():
-    with chain_agent(rollouts=0, actrate=0.5, immediate=True) as agent:
-        start = time.perf_counter()
+    # a period of an hour: an action that waited for it would end the test by timeout
+    with chain_agent(rollouts=0, actrate=1 / 3600, immediate=True) as agent:
         agent.first_action(np.array([0.0]))
         agent.next_action(0.0, np.array([1.0]))
-        assert time.perf_counter() - start < 1.0  # the period is 2 s
+        assert agent._realtime.stats.updates <= 1  # noqa: SLF001
+
+
+def car_rewards(planner, episodes, seed=1):
+    """Return the reward of each car2to5 episode of texplore (M5, history 2, 100 rollouts)."""
+    env = make("car2to5", seed=0)
+    bins = ",".join(str(b) for b in env.planner_bins)
+    agent = ModelBasedAgent(env.description, model="m5tree", history=2, bins=bins,
+                            rollouts=100, planner=planner, seed=seed)
+    rewards = []
+    try:
+        agent.seed_with(env.seed_experiences())
+        for _ in range(episodes):
+            env.reset()
+            action, total = agent.first_action(env.sensation()), 0.0
+            for step in range(1, 101):  # the release's cap for the car tasks
+                reward = env.apply(action)
+                total += reward
+                if env.terminal():
+                    agent.last_action(reward)
+                    break
+                state = env.sensation()
+                if step == 100:
+                    agent.next_action(reward, state)
+                else:
+                    action = agent.next_action(reward, state)
+            rewards.append(total)
+    finally:
+        agent.close()
+    return rewards
+
+
+@pytest.mark.timeout(600)
+def test_paralleluct_learns_the_car_as_the_sequential_agent_does():
+    parallel = car_rewards("paralleluct", 3)
+    sequential = car_rewards("uct", 3)
+    # docs/benchmarks.md: from episode 2 on, every seed drives at 5 m/s (-164 to -270)
+    assert max(parallel[1:]) > -300, parallel
+    learned = [next(i for i, r in enumerate(rs) if r > -300) for rs in (parallel, sequential)]
+    assert learned[0] <= learned[1] + 1, (parallel, sequential)

@@ -28,3 +28,19 @@ def make_rng(seed: SeedLike = None) -> np.random.Generator:
     if seed < 0:
         raise ValueError(f"seed must be >= 0, got {seed}")
     return np.random.default_rng(int(seed))
+
+
+def spawn_rngs(parent: np.random.Generator, n: int) -> list[np.random.Generator]:
+    """Return ``n`` independent child streams of ``parent`` (``SeedSequence.spawn``).
+
+    Each call draws new children (the parent's seed sequence counts the children it
+    spawned), so a component rebuilt later gets fresh streams that are still reproducible
+    from the parent's seed. Spawning draws nothing from ``parent`` itself.
+
+    Raises:
+        ValueError: if ``n`` is negative.
+        TypeError: if ``parent``'s bit generator was not made from a seed sequence.
+    """
+    if n < 0:
+        raise ValueError(f"n must be >= 0, got {n}")
+    return parent.spawn(n)

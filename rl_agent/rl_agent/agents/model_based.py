@@ -28,7 +28,7 @@ from rl_agent.planners.uct import UCT
 from rl_agent.planners.value_iteration import ValueIteration
 from rl_agent.realtime import RealTimePlanner
 from rl_common import Agent, EnvDescription, Experience
-from rl_common.seeding import SeedLike, make_rng
+from rl_common.seeding import SeedLike, make_rng, spawn_rngs
 
 #: The release's model names -> (our learner, or "rmax").
 MODEL_NAMES = {
@@ -134,14 +134,18 @@ class ModelBasedAgent(Agent):
         rollouts: UCT rollouts per action instead of the wall-clock budget (0: use the
             clock). A fixed count makes runs reproducible and faster than real time
             (with ``paralleluct``: each action waits for that many rollouts from its state;
-            faster than real time, but not bit-reproducible).
+            the model thread first trains on every experience so far, then the planning
+            thread runs exactly that many rollouts: the same actions as ``uct`` for the
+            same seed, whatever the machine's load).
         immediate: ``paralleluct`` only: return each action at once with the best found so
             far (planning goes on between states) instead of 1 / actrate after the step
             began (the release's behaviour).
         maxnodes: UCT's cap on the rows of its node table and of its prediction table; a
             full table drops its least recently used half (0: as many as 32 MiB of
             tables hold, 32768 for the car's 4 features and 7 actions).
-        seed: seed of the agent's random stream (model, planner, exploration).
+        seed: seed of the agent's random stream; the model learner, the planner and the
+            acting thread's exploration each draw from their own child stream
+            (:func:`rl_common.seeding.spawn_rngs`; a :meth:`load` spawns new ones).
 
     Raises:
         ValueError: for unknown names or incompatible options (R-MAX with a history but
@@ -209,7 +213,10 @@ class ModelBasedAgent(Agent):
         }
         self._learner = learner
         self._planner_kind = planner_kind
-        self.rng = make_rng(seed)
+        #: the parent stream: only spawns children, draws nothing itself.
+        self.seed_stream = make_rng(seed)
+        #: the acting thread's stream (epsilon-greedy exploration).
+        self.rng = spawn_rngs(self.seed_stream, 1)[0]
         self.num_actions = description.num_actions
         self.explore = explore
         self.epsilon = epsilon
@@ -223,8 +230,12 @@ class ModelBasedAgent(Agent):
         self._restart()
 
     def _build(self) -> tuple[Model, Planner]:
-        """Return a new, untrained model and a planner on it, as the options ask."""
+        """Return a new, untrained model and a planner on it, as the options ask.
+
+        Each draws from a new child stream of :attr:`seed_stream`.
+        """
         o, d = self.options, self.description
+        model_rng, planner_rng = spawn_rngs(self.seed_stream, 2)
         base: Model
         if self._learner == "rmax":
             base = RMaxModel(d.num_actions, n_features=d.num_states, m=o["m"])
@@ -237,7 +248,7 @@ class ModelBasedAgent(Agent):
                 relative=o["reltrans"],
                 history=self.history_length,
                 m=o["m"],
-                seed=self.rng,
+                seed=model_rng,
             )
         gamma = o["gamma"]
         model: Model = base
@@ -266,12 +277,13 @@ class ModelBasedAgent(Agent):
                 history=self.history_length,
                 delayed=self._planner_kind.startswith("delayed"),
                 max_nodes=o["maxnodes"],
-                seed=self.rng,
+                seed=planner_rng,
             )
         else:
             kind = "vi" if self._planner_kind == "mbs" else self._planner_kind
             cls = {"vi": ValueIteration, "pi": PolicyIteration, "sweeping": PrioritizedSweeping}
-            planner = cls[kind](d.num_actions, gamma=gamma, discretizer=discretizer, seed=self.rng)
+            planner = cls[kind](d.num_actions, gamma=gamma, discretizer=discretizer,
+                                   seed=planner_rng)
             if self._planner_kind == "mbs":
                 planner = MBS(planner, o["history"])
         planner.set_model(model)
@@ -398,8 +410,8 @@ class ModelBasedAgent(Agent):
     def load(self, path: str | Path) -> None:
         """Replace the model by one trained on the experiences saved at ``path``; re-plan.
 
-        The new model and planner are drawn from this agent's random stream, so two agents
-        with the same options and seed that load the same file act the same, bit for bit
+        The new model and planner draw from new child streams of this agent's seed, so two
+        agents with the same options and seed that load the same file act the same, bit for bit
         (the saving agent's own trees, grown one experience at a time, may differ). The
         episode restarts.
 

@@ -9,8 +9,10 @@ The paper's RTMBA architecture (section 3.1). Three threads share lock-guarded s
   chunk of rollouts (``chunk_seconds``).
 - model learning: takes every queued experience, trains the model, and publishes the
   result for the planner by reference swap: a :class:`FactoredModel` publishes its packed
-  forests (an immutable :class:`~rl_agent.models.packed.PackedModel` plus its generation),
-  so the planner never waits on training and never sees a half-built model; any other
+  forests (a :class:`~rl_agent.models.packed.PackedModel` plus its generation, its arrays
+  made read-only before they are published: a later update packs new arrays, reusing the
+  pieces of unchanged trees, and never writes into a published one), so the planner never
+  waits on training and never sees a half-built model; any other
   model is updated under the model lock, which the planner holds while it asks that model.
 - planning: runs UCT rollouts from the latest root against the latest published model,
   one chunk at a time; it alone touches the search tables (the acting thread reads the
@@ -20,10 +22,17 @@ The paper's RTMBA architecture (section 3.1). Three threads share lock-guarded s
 
 Timing modes: ``wait=True`` (the release's behaviour) returns the action ``period``
 seconds after the step began; ``wait=False`` returns at once with the best action found so
-far, planning going on between states (for a robot that publishes at its own rate).
+far, planning going on between states (for a robot that publishes at its own rate). In
+both, an action never waits on the model thread. A third mode, ``rollouts=N``, is for
+reproducible experiments rather than robots: each action first waits until the model
+thread trained on every queued experience, then until the planning thread ran exactly N
+rollouts from the new state on that model (it then idles until the next state). The
+threads then do the sequential agent's work in the same order, on their own random
+streams, so the actions depend on the seed only, not on the machine's load.
 
 An exception in a background thread stops the agent: the next :meth:`act` or
-:meth:`submit` raises it as :class:`~rl_agent.realtime.workers.WorkerError`.
+:meth:`submit` stops the other thread and raises it as
+:class:`~rl_agent.realtime.workers.WorkerError`.
 """
 
 from __future__ import annotations
@@ -37,8 +46,9 @@ import numpy as np
 
 from rl_agent.models.factored import FactoredModel
 from rl_agent.models.model import Change, Model
+from rl_agent.models.packed import PackedModel
 from rl_agent.planners.uct import UCT
-from rl_agent.realtime.workers import Worker
+from rl_agent.realtime.workers import Worker, WorkerError
 from rl_common import Experience
 
 
@@ -48,6 +58,8 @@ class RealTimeStats:
 
     Attributes:
         rollouts: rollouts the planning thread finished.
+        plan_seconds: wall seconds the planning thread spent searching (rollouts /
+            plan_seconds is its search rate).
         planner_cpu: CPU seconds of the planning thread.
         updates: model updates (batches of queued experiences trained on).
         changes: updates that changed the model (a new generation published).
@@ -56,6 +68,7 @@ class RealTimeStats:
     """
 
     rollouts: int
+    plan_seconds: float
     planner_cpu: float
     updates: int
     changes: int
@@ -71,9 +84,9 @@ class RealTimePlanner:
         planner: a UCT planner.
         period: seconds per action (1 / actrate).
         wait: return each action ``period`` after its step began (True) or at once.
-        rollouts: if > 0, each action instead waits until this many rollouts were run from
-            its state (faster than real time when planning is quick; not bit-reproducible,
-            as the model thread's timing varies).
+        rollouts: if > 0, the reproducible mode instead (see the module docstring): each
+            action waits for the model to train on every queued experience, then for
+            exactly this many rollouts from its state.
         chunk_seconds: planning time between two looks at the root and the model (the
             acting thread waits at most about this long for the search tables).
         clock: the monotonic clock of the deadlines.
@@ -115,6 +128,7 @@ class RealTimePlanner:
         self._training = False
         self._published: object = None
         self._rollouts = 0
+        self._plan_seconds = 0.0
         self._planner_cpu = 0.0
         self._updates = 0
         self._changes = 0
@@ -157,7 +171,9 @@ class RealTimePlanner:
         """
         self.check()
         root = (np.asarray(state, dtype=np.float64).copy(), tuple(history))
-        with self._state_lock:
+        with self._progress:
+            while self.rollouts and (self._queue or self._training) and not self._stopped():
+                self._progress.wait(0.05)  # the reproducible mode: the model first
             self._root, self._root_rollouts = root, 0
         self._root_set.set()
         if self.rollouts:
@@ -174,13 +190,17 @@ class RealTimePlanner:
             return self.planner.greedy_action(*root)
 
     def check(self) -> None:
-        """Raise the error of a failed background thread, if any.
+        """Raise the error of a failed background thread, if any, after stopping both.
 
         Raises:
             WorkerError: from the thread's exception.
         """
-        for worker in self._workers:
-            worker.check()
+        try:
+            for worker in self._workers:
+                worker.check()
+        except WorkerError:
+            self.close()
+            raise
 
     def drain(self, timeout: float = 30.0) -> None:
         """Wait until every queued experience was trained on (for tests and saving).
@@ -203,13 +223,21 @@ class RealTimePlanner:
     def stats(self) -> RealTimeStats:
         """The background threads' figures so far (see :class:`RealTimeStats`)."""
         with self._state_lock:
-            return RealTimeStats(self._rollouts, self._planner_cpu, self._updates,
+            return RealTimeStats(self._rollouts, self._plan_seconds, self._planner_cpu,
+                                 self._updates,
                                  self._changes, tuple(self._update_seconds), self._learner_cpu)
 
-    def close(self) -> None:
-        """Stop and join both threads (idempotent)."""
+    def close(self, timeout: float = 120.0) -> None:
+        """Stop and join both threads (idempotent).
+
+        A model update or a chunk of rollouts under way finishes first (the first run of
+        the compiled code compiles it, which can take tens of seconds).
+
+        Raises:
+            RuntimeError: if a thread did not end within ``timeout`` seconds.
+        """
         for worker in self._workers:
-            worker.stop()
+            worker.stop(timeout)
         with self._progress:
             self._progress.notify_all()
 
@@ -242,7 +270,9 @@ class RealTimePlanner:
                 with self._model_lock:
                     changed = self.model.update(experiences) & Change.OUTCOMES
                 packed = None
-            with self._state_lock:
+            if packed is not None:
+                _freeze(packed)
+            with self._progress:
                 if changed:
                     self._published = packed if self._packs else object()
                     self._changes += 1
@@ -250,6 +280,7 @@ class RealTimePlanner:
                 self._update_seconds.append(self.clock() - start)
                 self._learner_cpu = time.thread_time() - cpu0
                 self._training = False
+                self._progress.notify_all()
             self._root_set.set()
 
     # -- the planning thread -----------------------------------------------------------
@@ -258,11 +289,12 @@ class RealTimePlanner:
         cpu0 = time.thread_time()
         chunk = 1
         while not stop.is_set():
+            self._root_set.clear()  # set after each change below: no wake-up is lost
             with self._state_lock:
                 root, published = self._root, self._published
-            if root is None:
+                left = self.rollouts - self._root_rollouts if self.rollouts else chunk
+            if root is None or left <= 0:
                 self._root_set.wait(0.05)
-                self._root_set.clear()
                 continue
             with self._search_lock:
                 if published is not self._taken:
@@ -273,10 +305,10 @@ class RealTimePlanner:
                         self.planner.plan_on_new_model()
                 start = self.clock()
                 if self._packs:
-                    self.planner.search(*root, chunk)
+                    self.planner.search(*root, min(chunk, left))
                 else:
                     with self._model_lock:
-                        self.planner.search(*root, chunk)
+                        self.planner.search(*root, min(chunk, left))
                 elapsed = self.clock() - start
                 done = self.planner.last_rollouts
             with self._progress:
@@ -284,9 +316,19 @@ class RealTimePlanner:
                     self._root_rollouts += done
                     self._progress.notify_all()
                 self._rollouts += done
+                self._plan_seconds += elapsed
                 self._planner_cpu = time.thread_time() - cpu0
             # aim each chunk at chunk_seconds
             if elapsed < self.chunk_seconds / 2:
                 chunk = min(2 * chunk, 1 << 16)
             elif elapsed > self.chunk_seconds and chunk > 1:
                 chunk //= 2
+
+
+def _freeze(packed: PackedModel) -> None:
+    """Make every array of ``packed`` read-only (its two arrays and their decoded views)."""
+    arrays = [packed.ints, packed.floats]
+    if packed.views is not None:
+        arrays += [a for a in packed.views if isinstance(a, np.ndarray)]
+    for array in arrays:
+        array.flags.writeable = False
