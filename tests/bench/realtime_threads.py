@@ -7,7 +7,11 @@ thread answering at once, ``wait=False``) in three phases of ``--seconds`` each:
 - planning alone: the planning thread searches from one root, the model thread idles;
 - learning alone: no root, so the planning thread idles; this thread submits held-out
   experiences one at a time and waits for each update (the model thread always busy);
-- both: the two at once.
+- both: the two at once (each update that changes the model also drops the planner's
+  cached predictions, so a rollout then costs more);
+- both, apart: the planning thread searches on the model while a plain thread trains a
+  copy of it (the planner's model never changes): what is left of the slowdown is the
+  two threads' competition for the cores and the GIL.
 
 For each phase it prints the CPU share (``thread_time`` seconds / wall seconds) of the
 planning thread, of the model-learning thread and of this (feeding) thread, their sum
@@ -23,6 +27,8 @@ from __future__ import annotations
 
 import argparse
 import os
+import sys
+import threading
 import time
 
 import numpy as np
@@ -80,6 +86,38 @@ def phase(rt: RealTimePlanner, seconds: float, root: np.ndarray | None,
             "updates/s": (after.updates - before.updates) / wall}
 
 
+def apart(rt: RealTimePlanner, model: FactoredModel, seconds: float, root: np.ndarray,
+          feed: list[tuple[Experience, tuple]]) -> dict[str, float]:
+    """Run the "both, apart" phase: plan on ``model``, train a copy in another thread."""
+    copy = model.copy()
+    stop = threading.Event()
+    counts = {"updates": 0, "cpu": 0.0}
+
+    def train() -> None:
+        cpu0 = time.thread_time()
+        while not stop.is_set():
+            experience, history = feed[counts["updates"] % len(feed)]
+            copy.update([experience], [history])
+            counts["updates"] += 1
+        counts["cpu"] = time.thread_time() - cpu0
+
+    rt.act(root, (0, 0), time.perf_counter())
+    before = rt.stats
+    trainer = threading.Thread(target=train, name="training a copy")
+    wall0 = time.perf_counter()
+    trainer.start()
+    time.sleep(seconds)
+    stop.set()
+    trainer.join()
+    wall = time.perf_counter() - wall0
+    after = rt.stats
+    shares = {"planning": (after.planner_cpu - before.planner_cpu) / wall,
+              "learning": counts["cpu"] / wall, "feeding": 0.0}
+    return {**shares, "sum": sum(shares.values()),
+            "rollouts/s": (after.rollouts - before.rollouts) / wall,
+            "updates/s": counts["updates"] / wall}
+
+
 def build_parser() -> argparse.ArgumentParser:
     """Return the command-line parser (every flag has a help text)."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -88,12 +126,19 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--train", type=int, default=300,
                         help="experiences the model is trained on before the phases")
     parser.add_argument("--seed", type=int, default=0, help="seed of the driving and model")
+    parser.add_argument("--switch-interval", type=float, default=0.0,
+                        help="sys.setswitchinterval seconds: how long a thread holds the GIL "
+                             "before it is asked to pass it on (0: Python's default, 5 ms)")
+    parser.add_argument("--chunk-ms", type=float, default=2.0,
+                        help="the planning thread's chunk of rollouts, in milliseconds")
     return parser
 
 
 def main() -> None:
     """Train the model, run the three phases, print their figures."""
     args = build_parser().parse_args()
+    if args.switch_interval > 0:
+        sys.setswitchinterval(args.switch_interval)
     env = make(args.env, seed=args.seed)
     d = env.description
     experiences, histories = drive(args.env, args.train + 200, args.seed)
@@ -107,29 +152,32 @@ def main() -> None:
     planner.set_model(model)
     feed = list(zip(experiences[args.train:], histories[args.train:], strict=True))
     root = np.asarray(experiences[0].state, dtype=np.float64)
-    rt = RealTimePlanner(model, planner, period=0.1, wait=False)
+    options = {"period": 0.1, "wait": False, "chunk_seconds": args.chunk_ms / 1e3}
+    rt = RealTimePlanner(model, planner, **options)
     try:
         phase(rt, min(args.seconds, 5.0), root, feed[:5])  # warm-up: compiles, not printed
         results = {
             "planning alone": phase(rt, args.seconds, root, []),
             "learning alone": None,
             "both": None,
+            "both, apart": apart(rt, model, args.seconds, root, feed),
         }
     finally:
         rt.close()
     # learning alone: a new planner that is never given a root
-    idle = RealTimePlanner(model, planner, period=0.1, wait=False)
+    idle = RealTimePlanner(model, planner, **options)
     try:
         results["learning alone"] = phase(idle, args.seconds, None, feed)
     finally:
         idle.close()
-    both = RealTimePlanner(model, planner, period=0.1, wait=False)
+    both = RealTimePlanner(model, planner, **options)
     try:
         results["both"] = phase(both, args.seconds, root, feed)
     finally:
         both.close()
     print(f"{args.env}, M5 x5, history 2, {args.train} training experiences, "
-          f"{args.seconds:g} s per phase; load {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
+          f"{args.seconds:g} s per phase, switch interval {sys.getswitchinterval() * 1e3:g} ms, "
+          f"chunk {args.chunk_ms:g} ms; load {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
     keys = ("planning", "learning", "feeding", "sum", "rollouts/s", "updates/s")
     print("phase           " + " ".join(f"{k:>11}" for k in keys))
     for name, figures in results.items():
