@@ -25,7 +25,11 @@ For each ``--rates`` value (actions per second), over ``--seconds`` of acting it
 - the sequential planner on the same model: the same UCT (tables and final model), with
   the threads stopped, run for one period from each of the last ``--compare-states``
   visited states; its rollouts per second against the planning thread's over the last
-  ``--window`` seconds.
+  ``--window`` seconds (a flattering comparison for the sequential side: its model no
+  longer changes, so its cached predictions stay valid);
+- the sequential agent (``uct``) learning as it goes, in process, for as many steps
+  (at most ``--compare-steps``): its rollouts per planning second against the planning
+  thread's per search second.
 
 Prints figures only; asserts nothing. Run in the workspace environment::
 
@@ -225,6 +229,33 @@ def sequential_rate(agent: ModelBasedAgent, visited: list, period: float) -> tup
     return rollouts / wall, rollouts / max(cpu, 1e-9)
 
 
+def sequential_agent_rate(args: argparse.Namespace, rate: float, steps: int) -> float:
+    """Return the rollouts per planning second of the sequential agent (``uct``) at ``rate``.
+
+    The same options with ``planner=uct``, in process on the same domain (100-step
+    episodes): each step trains the model, then plans 1 / rate seconds; the model changes
+    as it learns, as in the threaded run.
+    """
+    env = make(args.env, seed=0)
+    options = {**agent_options(args, rate), "planner": "uct"}
+    agent = ModelBasedAgent(env.description, **options)
+    agent.seed_with(env.seed_experiences())
+    rollouts, planning = 0, 0.0
+    for step in range(steps):
+        if step % CAP == 0:
+            env.reset()
+            action = agent.first_action(env.sensation())
+            continue
+        reward = env.apply(action)
+        start = time.perf_counter()
+        agent._learn(reward, env.sensation(), False)  # noqa: SLF001 (time the planning apart)
+        t0 = time.perf_counter()
+        action = agent._act(env.sensation(), start)  # noqa: SLF001
+        planning += time.perf_counter() - t0
+        rollouts += agent.planner.last_rollouts
+    return rollouts / planning
+
+
 def run(args: argparse.Namespace, rate: float) -> None:
     """Run the env node and the timed agent at ``rate`` actions per second; print figures."""
     period = 1.0 / rate
@@ -278,7 +309,6 @@ def run(args: argparse.Namespace, rate: float) -> None:
     window = [s for s in samples if s[0] >= samples[-1][0] - args.window] if samples else []
     late_rate = ((window[-1][1].rollouts - window[0][1].rollouts)
                  / max(window[-1][0] - window[0][0], 1e-9)) if len(window) > 1 else float("nan")
-    seq_wall, seq_cpu = sequential_rate(agent, r.visited[-args.compare_states:], period)
     node.destroy_node()
     rclpy.try_shutdown()
 
@@ -306,10 +336,17 @@ def run(args: argparse.Namespace, rate: float) -> None:
           f"model learning {(stats.learner_cpu - stats0.learner_cpu) / wall:.2f}, acting "
           f"(executor) {act / wall:.2f}, this process {proc / wall:.2f}, env node "
           f"{env_cpu / wall:.2f}")
-    print(f"RSS MB: {rss0:.1f} at start, {rss1:.1f} at end")
+    print(f"RSS MB: {rss0:.1f} at start, {rss1:.1f} at end", flush=True)
+    agent._realtime.close(timeout=3600)  # noqa: SLF001 (a long update under way ends first)
+    seq_wall, seq_cpu = sequential_rate(agent, r.visited[-args.compare_states:], period)
+    seq_agent = sequential_agent_rate(args, rate, min(len(publishes), args.compare_steps))
     print(f"sequential UCT on the same model and tables ({len(r.visited[-args.compare_states:])} "
           f"states x {period * 1e3:.0f} ms): {seq_wall:.0f} rollouts/s ({seq_cpu:.0f} per CPU "
           f"s); planning thread / sequential = {late_rate / seq_wall:.2f}")
+    print(f"sequential agent (uct, in process, {min(len(publishes), args.compare_steps)} steps "
+          f"learning as it goes): {seq_agent:.0f} rollouts per planning second; planning "
+          f"thread (whole run, per search second) / sequential agent = "
+          f"{rollouts / max(plan_seconds, 1e-9) / seq_agent:.2f}")
     sys.stdout.flush()
 
 
@@ -332,6 +369,9 @@ def build_parser() -> argparse.ArgumentParser:
                         help="seconds at the end over which the planning rate is compared")
     parser.add_argument("--compare-states", type=int, default=100,
                         help="visited states the sequential planner plans from")
+    parser.add_argument("--compare-steps", type=int, default=600,
+                        help="steps of the sequential agent run for its planning rate "
+                             "(at most as many as the threaded run took)")
     return parser
 
 
