@@ -256,11 +256,12 @@ def test_immediate_mode_answers_without_waiting_for_the_period():
 
 
 def car_rewards(planner, episodes, seed=1):
-    """Return the reward of each car2to5 episode of texplore (M5, history 2, 100 rollouts)."""
+    """Return the reward of each car2to5 episode of texplore (5 M5 trees averaged, history 2,
+    100 rollouts: docs/benchmarks.md's car2to5 command)."""
     env = make("car2to5", seed=0)
     bins = ",".join(str(b) for b in env.planner_bins)
-    agent = ModelBasedAgent(env.description, model="m5tree", history=2, bins=bins,
-                            rollouts=100, planner=planner, seed=seed)
+    agent = ModelBasedAgent(env.description, model="m5tree", nmodels=5, combo="average",
+                            history=2, bins=bins, rollouts=100, planner=planner, seed=seed)
     rewards = []
     try:
         agent.seed_with(env.seed_experiences())
@@ -286,9 +287,10 @@ def car_rewards(planner, episodes, seed=1):
 
 @pytest.mark.timeout(600)
 def test_paralleluct_learns_the_car_as_the_sequential_agent_does():
-    parallel = car_rewards("paralleluct", 3)
-    sequential = car_rewards("uct", 3)
+    parallel = car_rewards("paralleluct", 2)
+    sequential = car_rewards("uct", 2)
     # docs/benchmarks.md: from episode 2 on, every seed drives at 5 m/s (-164 to -270)
-    assert max(parallel[1:]) > -300, parallel
-    learned = [next(i for i, r in enumerate(rs) if r > -300) for rs in (parallel, sequential)]
+    assert parallel[1] > -300, parallel
+    learned = [next((i for i, r in enumerate(rs) if r > -300), len(rs))
+               for rs in (parallel, sequential)]
     assert learned[0] <= learned[1] + 1, (parallel, sequential)

@@ -51,6 +51,7 @@ from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 
 from rl_agent.agents.model_based import ModelBasedAgent
+from rl_agent.registry import make_agent
 from rl_common import EnvDescription
 from rl_common.ros import (
     ACTION_TOPIC,
@@ -82,7 +83,7 @@ CAP = 100
 
 
 def agent_options(args: argparse.Namespace, rate: float) -> dict:
-    """Return the agent's options: texplore on the car as docs/benchmarks.md, real time."""
+    """Return the options over texplore's preset: the car as docs/benchmarks.md, real time."""
     bins = ",".join(str(b) for b in make(args.env, seed=0).planner_bins)
     return {"model": args.model, "history": args.history, "bins": bins,
             "planner": "paralleluct", "actrate": rate, "seed": args.seed}
@@ -107,7 +108,7 @@ def cpu_seconds(pid: int) -> float:
 def warm_up(args: argparse.Namespace, rate: float, steps: int = 40) -> None:
     """Compile the agent's numba code on an in-process copy of the domain (not timed)."""
     env = make(args.env, seed=0)
-    with ModelBasedAgent(env.description, **agent_options(args, rate)) as agent:
+    with make_agent("texplore", env.description, **agent_options(args, rate)) as agent:
         agent.seed_with(env.seed_experiences())
         action = agent.first_action(env.sensation())
         for _ in range(steps):
@@ -155,7 +156,7 @@ class BenchAgent(Node):
         if self.agent is not None:
             return
         self.description = msg_to_description(msg)
-        self.agent = ModelBasedAgent(self.description, **self.options)
+        self.agent = make_agent("texplore", self.description, **self.options)
         if self.seeds:
             self.agent.seed_with(self.seeds)
         if self.pending is not None:
@@ -238,7 +239,7 @@ def sequential_agent_rate(args: argparse.Namespace, rate: float, steps: int) -> 
     """
     env = make(args.env, seed=0)
     options = {**agent_options(args, rate), "planner": "uct"}
-    agent = ModelBasedAgent(env.description, **options)
+    agent = make_agent("texplore", env.description, **options)
     agent.seed_with(env.seed_experiences())
     rollouts, planning = 0, 0.0
     for step in range(steps):
