@@ -25,6 +25,21 @@ def test_rmax_explores_then_exploits():
     assert lengths[-2:] == [6, 6]
 
 
+def test_rmax_on_a_grid_learns_mountain_car():
+    # The planner asks about grid points: R-MAX must count those, not the exact states
+    # (trained on exact states, no planner state ever became known and no episode ended).
+    env = make("mcar", stochastic=False, seed=0)
+    agent = make_agent("rmax", env.description, seed=1, nstates=20, m=5)
+    lengths = run_episodes(agent, env, 8, cap=1000)
+    assert lengths[:2] == [1000, 1000], lengths  # exploring the unknown grid first
+    assert max(lengths[-4:]) < 1000 and sum(lengths[-4:]) < 2000, lengths
+    env.reset()
+    start = agent.planner.discretizer.snap(env.sensation())
+    assert not (start == env.sensation()).all()  # the start state is off the grid
+    assert sum(agent.model.model.visits(start, a) for a in range(3)) == 5 * 3  # known
+    agent.close()
+
+
 def test_same_seed_same_actions():
     def actions(seed):
         env = make("fuelworld", seed=0)

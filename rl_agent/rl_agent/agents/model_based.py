@@ -121,7 +121,8 @@ class ModelBasedAgent(Agent):
             search nodes of ``delayeduct``; with ``mbs``, the known delay k instead (the
             model then takes no history).
         nstates: bins per feature for planning on continuous states (0: plan on exact
-            states).
+            states). The tabular (R-MAX) model then counts the grid points that represent
+            the states (the planner asks it about grid points), not the exact states.
         bins: bins for each feature, comma-separated (``"12,120,4,10"``), instead of one
             ``nstates`` for all.
         m: known threshold (R-MAX; single trees' confidence).
@@ -215,6 +216,12 @@ class ModelBasedAgent(Agent):
         self.epsilon = epsilon
         #: past actions in the model's inputs (0 with MBS, whose delay is k).
         self.history_length = 0 if planner_kind == "mbs" else history
+        #: The grid R-MAX counts on (None: exact states, or a tree model).
+        self._rmax_grid = (
+            make_discretizer(description.min_state, description.max_state, nstates, bins)
+            if learner == "rmax"
+            else None
+        )
         self.model: Model
         self.planner: Planner
         self.model, self.planner = self._build()
@@ -321,8 +328,17 @@ class ModelBasedAgent(Agent):
         """Train the model, show the planner the experiences, re-plan if the model changed.
 
         With a parallel planner the experiences go to the model thread's queue instead.
+        R-MAX on a grid learns the experiences between the grid points of their states
+        (the log keeps the exact ones).
         """
         self._log.extend(zip(experiences, histories, strict=True))
+        grid = self._rmax_grid
+        if grid is not None:
+            experiences = [
+                Experience(grid.snap(e.state), e.action, e.reward, grid.snap(e.next_state),
+                           e.terminal)
+                for e in experiences
+            ]
         if self._realtime is not None:
             self._realtime.submit(experiences, histories)
             return
