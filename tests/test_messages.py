@@ -17,7 +17,7 @@ from rl_msgs.msg import (
 
 SAMPLES = [
     RLAction(action=5),
-    RLStateReward(state=[1.0, -2.5, 3.25], reward=-1.5, terminal=True),
+    RLStateReward(state=[1.0, -2.5, 3.25], reward=-1.5, terminal=True, truncated=True),
     RLEnvDescription(
         num_actions=6, num_states=2, min_state_range=[0.0, -1.0], max_state_range=[4.0, 1.0],
         max_reward=20.0, reward_range=30.0, episodic=True, stochastic=False, title="Taxi",
@@ -30,7 +30,7 @@ SAMPLES = [
 
 FIELDS = {
     RLAction: ["action"],
-    RLStateReward: ["state", "reward", "terminal"],
+    RLStateReward: ["state", "reward", "terminal", "truncated"],  # truncated: our addition
     RLEnvDescription: [
         "num_actions", "num_states", "min_state_range", "max_state_range", "max_reward",
         "reward_range", "episodic", "stochastic", "title",

@@ -40,6 +40,27 @@ def test_rmax_on_a_grid_learns_mountain_car():
     agent.close()
 
 
+@pytest.mark.parametrize("name", ["modelbased", "rmax"])
+def test_a_truncated_episode_does_not_teach_a_terminal_state(name):
+    def end_of_one_episode(truncated):
+        env = Corridor()
+        agent = make_agent(name, env.description, seed=0, planner="uct", rollouts=10, m=1)
+        action = agent.first_action(env.sensation())
+        state, reward = env.sensation(), env.apply(action)
+        if truncated:
+            agent.truncate(reward, env.sensation())
+        else:
+            agent.last_action(reward)
+        prediction = agent.model.query(state, action)
+        agent.close()
+        return prediction, agent._log[-1][0].terminal
+
+    cut, cut_logged = end_of_one_episode(truncated=True)
+    end, end_logged = end_of_one_episode(truncated=False)
+    assert (cut_logged, end_logged) == (False, True)
+    assert (cut.terminal, end.terminal) == (0.0, 1.0)
+
+
 def test_same_seed_same_actions():
     def actions(seed):
         env = make("fuelworld", seed=0)

@@ -104,7 +104,20 @@ class Environment(ABC):
 
     @abstractmethod
     def terminal(self) -> bool:
-        """Return True if the current state ends the episode (always False if not episodic)."""
+        """Return True if the episode has ended (always False if not episodic).
+
+        It ended in a terminal state, or, when :meth:`truncated` is True, was cut by a
+        time limit in a state that is not terminal.
+        """
+
+    def truncated(self) -> bool:
+        """Return True if a time limit ended the episode in a non-terminal state.
+
+        ``terminal()`` is then True as well; learners must not treat the state as terminal
+        (the episode could have gone on). False by default: only environments with their
+        own time limit (Gymnasium's) truncate.
+        """
+        return False
 
     @abstractmethod
     def reset(self) -> None:
@@ -133,8 +146,9 @@ class Agent(ABC):
     """A learner that picks an action for each state it is shown.
 
     The calls of one episode are ``first_action``, then ``next_action`` for every later
-    step, then ``last_action`` if the episode ends in a terminal state. Agents may own
-    threads or files: call :meth:`close` (or use the agent as a context manager) when done.
+    step, then ``last_action`` if the episode ends in a terminal state, or ``truncate`` if
+    a time limit cuts it. Agents may own threads or files: call :meth:`close` (or use the
+    agent as a context manager) when done.
     """
 
     @abstractmethod
@@ -148,6 +162,15 @@ class Agent(ABC):
     @abstractmethod
     def last_action(self, reward: float) -> None:
         """Learn from ``reward`` for the previous action, which ended the episode."""
+
+    def truncate(self, reward: float, state: np.ndarray) -> None:
+        """Learn from ``reward`` for the last action, after which a time limit cut the episode.
+
+        ``state`` is where the episode was cut: not a terminal state, so it is learnt as a
+        step that goes on. By default this is :meth:`next_action` with its action dropped
+        (the value of ``state`` is still bootstrapped from).
+        """
+        self.next_action(reward, state)
 
     def seed_with(self, experiences: Sequence[Experience]) -> None:
         """Learn from experiences given before the first episode (ignored by default)."""

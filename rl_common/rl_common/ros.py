@@ -133,20 +133,40 @@ def msg_to_experience(msg: RLEnvSeedExperience) -> Experience:
     )
 
 
-def state_reward_to_msg(state: np.ndarray, reward: float, terminal: bool) -> RLStateReward:
-    """Return the RLStateReward message for one step."""
-    return RLStateReward(state=_floats(state), reward=float(reward), terminal=bool(terminal))
+def state_reward_to_msg(
+    state: np.ndarray, reward: float, terminal: bool, truncated: bool = False
+) -> RLStateReward:
+    """Return the RLStateReward message for one step.
+
+    ``truncated`` (our addition to the release's message): a time limit ended the episode
+    in this non-terminal state; ``terminal`` must then be True too (the episode ended).
+
+    Raises:
+        ValueError: if ``truncated`` is set without ``terminal``.
+    """
+    if truncated and not terminal:
+        raise ValueError("a truncated step ends the episode: terminal must be True too")
+    return RLStateReward(
+        state=_floats(state), reward=float(reward), terminal=bool(terminal),
+        truncated=bool(truncated),
+    )
 
 
 def msg_to_state_reward(msg: RLStateReward) -> tuple[np.ndarray, float, bool]:
     """Return ``(state, reward, terminal)`` from ``msg``.
 
+    ``terminal`` means that the episode ended; the message's ``truncated`` field (read it
+    as ``msg.truncated``) tells a time limit's cut apart, which is not a terminal state.
+
     Raises:
-        ValueError: if the state or reward is not finite.
+        ValueError: if the state or reward is not finite, or ``truncated`` is set without
+            ``terminal``.
     """
     reward = float(msg.reward)
     if not np.isfinite(reward):
         raise ValueError(f"reward must be finite, got {reward}")
+    if msg.truncated and not msg.terminal:
+        raise ValueError("a truncated step must also be terminal (the episode ended)")
     return as_state(np.asarray(msg.state, dtype=np.float64)), reward, bool(msg.terminal)
 
 

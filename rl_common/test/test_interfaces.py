@@ -58,11 +58,13 @@ def test_reseed_replays_the_stream():
 class Recorder(Agent):
     def __init__(self):
         self.closed = False
+        self.steps = []
 
     def first_action(self, state):
         return 0
 
     def next_action(self, reward, state):
+        self.steps.append((reward, state.tolist()))
         return 1
 
     def last_action(self, reward):
@@ -79,4 +81,7 @@ def test_agent_defaults_and_context_manager(tmp_path):
             agent.save(tmp_path / "x")
         with pytest.raises(NotImplementedError, match="no learned state"):
             agent.load(tmp_path / "x")
+        agent.truncate(-1.0, np.array([2.0]))  # learnt as a step that goes on
+        assert agent.steps == [(-1.0, [2.0])]
     assert agent.closed
+    assert not Chain().truncated()  # environments without a time limit never truncate

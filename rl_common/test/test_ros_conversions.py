@@ -42,6 +42,17 @@ def test_state_reward_round_trip_and_validation():
         ros.msg_to_state_reward(RLStateReward(state=[1.0], reward=float("inf")))
 
 
+def test_truncated_is_our_addition_and_implies_terminal():
+    assert not ros.state_reward_to_msg(np.array([1.0]), 0.0, True).truncated  # the default
+    msg = ros.state_reward_to_msg(np.array([1.0]), -1.0, True, truncated=True)
+    assert msg.truncated and msg.terminal
+    assert ros.msg_to_state_reward(msg)[2] is True
+    with pytest.raises(ValueError, match="terminal must be True"):
+        ros.state_reward_to_msg(np.array([1.0]), -1.0, False, truncated=True)
+    with pytest.raises(ValueError, match="also be terminal"):
+        ros.msg_to_state_reward(RLStateReward(state=[1.0], reward=0.0, truncated=True))
+
+
 def test_action_and_info_messages():
     assert ros.action_to_msg(np.int64(4)).action == 4
     info = ros.experiment_info_to_msg(2, -12.5, 30)

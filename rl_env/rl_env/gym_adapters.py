@@ -96,8 +96,9 @@ class GymEnvironment(Environment):
     (then the state is ``[observation]``). Gymnasium does not state reward ranges,
     stochasticity, or finite bounds for every feature, so they are arguments; an infinite
     Box bound becomes ``+-unbounded`` (agents that discretise the state need real bounds:
-    pass ``min_state``/``max_state``). Truncation (a time limit) is reported as terminal,
-    since the rl_msgs protocol has one end-of-episode flag.
+    pass ``min_state``/``max_state``). Gymnasium's ``terminated`` and ``truncated`` both end
+    the episode (``terminal()``); ``truncated()`` tells a time limit's cut (CartPole-v1's
+    500 steps, FrozenLake's 100) apart, so that agents do not learn it as terminal.
 
     Args:
         gym_id: a Gymnasium id, for example ``CartPole-v1``.
@@ -162,6 +163,7 @@ class GymEnvironment(Environment):
         )
         self._first_seed: int | None = int(self.rng.integers(2**31))
         self._done = False
+        self._truncated = False
         self._obs = np.zeros(lo.size)
         self.reset()
 
@@ -178,11 +180,16 @@ class GymEnvironment(Environment):
         obs, reward, terminated, truncated, _ = self.gym_env.step(action + self._action_start)
         self._obs = self._observe(obs)
         self._done = bool(terminated or truncated)
+        self._truncated = bool(truncated and not terminated)
         return float(reward)
 
     def terminal(self) -> bool:
         """Return True once the episode terminated or was truncated."""
         return self._done
+
+    def truncated(self) -> bool:
+        """Return True if the episode was truncated (a time limit) without terminating."""
+        return self._truncated
 
     def reset(self) -> None:
         """Reset the Gymnasium environment (seeded from ``self.rng`` the first time)."""
@@ -190,6 +197,7 @@ class GymEnvironment(Environment):
         self._first_seed = None
         self._obs = self._observe(obs)
         self._done = False
+        self._truncated = False
 
     def reseed(self, seed: SeedLike) -> None:
         """Restart the random stream; the next reset seeds the Gymnasium environment anew."""

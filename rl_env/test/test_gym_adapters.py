@@ -84,6 +84,24 @@ def test_gym_environment_box_observations():
     assert not env.terminal()
 
 
+def test_gym_environment_tells_truncation_from_termination():
+    gymnasium.register(id="rl_env_test/TaxiCut-v0", entry_point=TexploreGymEnv,
+                       kwargs={"name": "taxi", "stochastic": False}, max_episode_steps=3)
+    env = GymEnvironment("rl_env_test/TaxiCut-v0", seed=0)
+    for _ in range(3):
+        assert not env.terminal() and not env.truncated()
+        env.apply(0)  # moving cannot deliver the passenger
+    assert env.terminal() and env.truncated()
+    with pytest.raises(InvalidActionError):
+        env.apply(0)
+    env.reset()
+    assert not env.terminal() and not env.truncated()
+    pole = GymEnvironment("CartPole-v1", seed=5)
+    while not pole.terminal():
+        pole.apply(1)  # falls long before the 500-step limit
+    assert not pole.truncated()
+
+
 def test_gym_environment_discrete_observations_and_bounds():
     env = GymEnvironment("FrozenLake-v1", stochastic=True, seed=1)
     assert env.description.min_state.tolist() == [0.0]

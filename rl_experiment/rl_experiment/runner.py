@@ -1,10 +1,12 @@
 """The loop: an agent against a domain in one process, no message passing.
 
-The loop only calls ``first_action``, ``next_action`` and ``last_action``; how the agent
-plans (1/actrate seconds of wall clock, a fixed number of rollouts, background threads) is
-the agent's business. Episodic domains run ``nepisodes`` episodes, each until a terminal
-state or the registry's step cap; at the cap the agent still learns the last reward through
-``next_action`` (its action is not taken), as in the release. Domains that never end run
+The loop only calls ``first_action``, ``next_action``, ``last_action`` and ``truncate``;
+how the agent plans (1/actrate seconds of wall clock, a fixed number of rollouts,
+background threads) is the agent's business. Episodic domains run ``nepisodes`` episodes,
+each until a terminal state or the registry's step cap. The cap, like an environment's own
+time limit (``Environment.truncated``), is a truncation: the agent learns the last reward
+through ``truncate``, never as a terminal transition (the release learnt it through
+``next_action``, whose action is not taken: the same learning). Domains that never end run
 ``nepisodes`` single steps, each reported as an "episode" of one step; the release's car
 tasks are the exception: it cut them into episodes of the step cap (100 steps, 10 s).
 """
@@ -94,9 +96,13 @@ def trial(config: ExperimentConfig, seed: int) -> Iterator[Episode]:
 
 
 def episodes(env: Environment, agent: Agent, count: int, max_steps: int) -> Iterator[Episode]:
-    """Yield ``count`` episodes, each ending at a terminal state or after ``max_steps``."""
+    """Yield ``count`` episodes, each ending at a terminal state or after ``max_steps``.
+
+    An episode that the environment truncates, or that reaches ``max_steps``, ends with
+    ``agent.truncate``; one that reaches a terminal state with ``agent.last_action``.
+    """
     apply, terminal, sensation = env.apply, env.terminal, env.sensation
-    next_action, last_action = agent.next_action, agent.last_action
+    next_action, last_action, truncate = agent.next_action, agent.last_action, agent.truncate
     clock = time.perf_counter
     for number in range(1, count + 1):
         start = clock()
@@ -108,10 +114,13 @@ def episodes(env: Environment, agent: Agent, count: int, max_steps: int) -> Iter
             total += reward
             taken += 1
             if terminal():
-                last_action(reward)
+                if env.truncated():
+                    truncate(reward, sensation())
+                else:
+                    last_action(reward)
                 break
             if taken == max_steps:
-                next_action(reward, sensation())
+                truncate(reward, sensation())
                 break
             action = next_action(reward, sensation())
         yield Episode(number, total, taken, clock() - start)
@@ -164,6 +173,11 @@ class PrintingAgent(Agent):
         """Pass the final reward to the agent, printing it."""
         self.agent.last_action(reward)
         self._say(f"reward {reward:g}, terminal")
+
+    def truncate(self, reward: float, state: np.ndarray) -> None:
+        """Pass the reward and state of a truncated ending to the agent, printing them."""
+        self.agent.truncate(reward, state)
+        self._say(f"reward {reward:g}, state {state.tolist()}, truncated")
 
     def seed_with(self, experiences: Sequence[Experience]) -> None:
         """Seed the agent, printing how many experiences it got."""

@@ -52,6 +52,9 @@ class Recorder(Agent):
     def last_action(self, reward):
         self._record("last", reward)
 
+    def truncate(self, reward, state):
+        self._record("truncate", reward, state.tolist())
+
     def seed_with(self, experiences):
         self._record("seed", len(experiences))
 
@@ -67,12 +70,56 @@ def test_episode_ends_at_terminal_with_last_action():
                            ("last", -1.0)]
 
 
-def test_episode_at_the_cap_learns_the_last_reward_then_restarts():
+def test_episode_at_the_cap_is_truncated_then_restarts():
     agent = Recorder(action=0)
     result = list(episodes(Corridor(3), agent, 2, max_steps=4))
     assert [(e.episode, e.reward, e.steps) for e in result] == [(1, -4.0, 4), (2, -4.0, 4)]
-    assert [c[0] for c in agent.calls] == ["first"] + ["next"] * 4 + ["first"] + ["next"] * 4
+    one = ["first"] + ["next"] * 3 + ["truncate"]
+    assert [c[0] for c in agent.calls] == one + one
+    assert agent.calls[4] == ("truncate", -1.0, [0.0])
     assert all(e.seconds >= 0 for e in result)
+
+
+class TimeLimited(Corridor):
+    """A corridor whose own time limit truncates episodes after ``limit`` steps."""
+
+    def __init__(self, length, limit):
+        super().__init__(length)
+        self.limit, self.taken = limit, 0
+
+    def _apply(self, action):
+        self.taken += 1
+        return super()._apply(action)
+
+    def terminal(self):
+        return super().terminal() or self.truncated()
+
+    def truncated(self):
+        return self.taken >= self.limit and not super().terminal()
+
+    def reset(self):
+        super().reset()
+        self.taken = 0
+
+
+def test_an_environment_time_limit_is_a_truncation_not_a_terminal_state():
+    agent = Recorder()
+    (episode,) = episodes(TimeLimited(5, limit=2), agent, 1, max_steps=10)
+    assert episode.steps == 2
+    assert agent.calls[-1] == ("truncate", -1.0, [2.0])
+    agent = Recorder()
+    list(episodes(TimeLimited(2, limit=2), agent, 1, max_steps=10))  # ends in the goal
+    assert agent.calls[-1] == ("last", -1.0)
+
+
+def test_a_truncated_episode_does_not_teach_q_learning_a_terminal_state():
+    # Q starts at 5 everywhere; the cut's update bootstraps from the next state's 5
+    # (a terminal update would move Q(0, stay) toward -1 alone).
+    agent = make_agent("qlearner", Corridor(3).description, seed=0, initialvalue=5.0,
+                       epsilon=0.0, alpha=0.5, gamma=0.9)
+    list(episodes(Corridor(3), agent, 1, max_steps=1))
+    q = agent.q.row((0.0,))
+    assert np.isclose(q.min(), 5.0 + 0.5 * (-1.0 + 0.9 * 5.0 - 5.0)), q
 
 
 def test_steps_are_one_step_episodes_of_one_endless_run():
@@ -150,6 +197,7 @@ def test_prints_reports_every_call(capsys):
     assert err[0] == "seeded with 4 experiences"
     assert err[1].startswith("first state [") and "-> action" in err[1]
     assert all(line.startswith("reward ") for line in err[2:])
+    assert err[-1].endswith("terminal") or err[-1].endswith("truncated")
 
 
 def test_car_tasks_plan_on_the_release_grid_unless_told_otherwise():

@@ -7,3 +7,8 @@ float32[] state
 float32 reward
 # True when this state ends the episode; the agent then answers with RLExperimentInfo.
 bool terminal
+# Our addition (not in the release's message): true when a time limit ended the episode in a
+# state that is not terminal (terminal is then true as well, so agents that ignore this field
+# still end the episode). Agents must not learn the state as terminal: the episode could
+# have gone on.
+bool truncated
