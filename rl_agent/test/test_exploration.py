@@ -217,3 +217,39 @@ def test_predictions_stay_valid(mode, batch, query_state, action):
         assert pred.confidence == inner.confidence and pred.known == inner.known
         if mode != "unknown":
             assert inner.reward <= pred.reward <= inner.reward + 1.5 + 2.0 + 1e-9
+
+
+def test_unknown_mode_is_optimistic_with_trees_until_they_know():
+    from rl_agent.models.factored import FactoredModel
+    from rl_common import EnvDescription
+
+    desc = EnvDescription(2, [0.0], [6.0], 10.0, 11.0, True, False, "corridor")
+    model = ExplorationModel(FactoredModel(desc, n_trees=1, m=2, seed=0), "unknown",
+                             min_state=[0.0], max_state=[6.0], qmax=100.0)
+    e = exp([1.0], 1, -1.0, [2.0])
+    rewards = []
+    for _ in range(2):
+        model.update([e])
+        rewards.append(model.query(np.array([1.0]), 1).reward)
+    assert rewards == [100.0, -1.0]
+
+
+def test_a_history_goes_to_the_wrapped_model():
+    from rl_agent.models.factored import FactoredModel
+    from rl_common import EnvDescription
+
+    desc = EnvDescription(2, [0.0], [20.0], 0.0, 1.0, True, False, "delayed")
+    inner = FactoredModel(desc, history=1, m=1, seed=0)
+    model = ExplorationModel(inner, "unvisitedactions", min_state=[0.0], max_state=[20.0],
+                             n=1.0)
+    # the effect is that of the previous action (a delay of one step)
+    exps = [exp([s], a, 0.0, [s + (1 if h else -1)]) for s in (5.0, 9.0) for a in (0, 1)
+            for h in (0, 1)]
+    hists = [(h,) for _ in (5.0, 9.0) for _ in (0, 1) for h in (0, 1)]
+    assert model.update(exps, hists) & Change.OUTCOMES
+    for h, expected in ((0, 8.0), (1, 10.0)):
+        ours, theirs = model.query(np.array([9.0]), 0, (h,)), inner.query(np.array([9.0]), 0, (h,))
+        assert ours.most_likely().tolist() == [expected] == theirs.most_likely().tolist()
+        assert ours.reward == theirs.reward  # a visited pair: no bonus
+    assert model.query(np.array([7.0]), 0, (1,)).reward == inner.query(
+        np.array([7.0]), 0, (1,)).reward + 1.0  # an unvisited pair

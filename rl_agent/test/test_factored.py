@@ -11,7 +11,7 @@ from rl_common import EnvDescription, Experience
 
 def test_single_tree_learns_deterministic_taxi_exactly(sweep):
     desc, experiences = sweep
-    model = FactoredModel(desc, learner="c45", n_trees=1, seed=0)
+    model = FactoredModel(desc, learner="c45", n_trees=1, m=1, seed=0)
     model.update(experiences)
     for e in experiences:
         p = model.query(e.state, e.action)
@@ -99,7 +99,8 @@ def test_terminal_transitions_train_only_reward_and_termination():
     model.update([Experience([1.0, 1.0], 0, -0.5, [9.0, 9.0], True)])
     assert model.feature_forests[0].n_examples == 0 and model.reward_forest.n_examples == 1
     p = model.query(np.array([1.0, 1.0]), 0)
-    assert p.known and p.terminal == 1.0 and p.reward == -0.5
+    assert not p.known  # no data on next states yet
+    assert p.terminal == 1.0 and p.reward == -0.5
     assert p.next_states.tolist() == [[1.0, 1.0]]
 
 
@@ -117,7 +118,7 @@ def test_non_episodic_never_terminates():
 
 
 def test_generation_counts_reported_changes():
-    model = FactoredModel(DESC, n_trees=3, seed=0)
+    model = FactoredModel(DESC, n_trees=3, m=1, seed=0)  # (m 1: no small-count changes)
     exps = line_experiences(300)
     assert model.update(exps[:200]) == Change.ALL and model.generation == 1
     assert model.packed.generation == 1
@@ -172,7 +173,7 @@ def test_bad_queries(state, action, match, trained):
 
 
 def test_bad_histories():
-    model = FactoredModel(DESC, history=2, seed=0)
+    model = FactoredModel(DESC, history=2, m=1, seed=0)
     model.update(line_experiences(20), [(0, 1)] * 20)
     assert model.query(np.array([1.0, 2.0]), 0, [1, 0]).known
     with pytest.raises(ValueError, match="history action 2 is out of range"):
@@ -206,3 +207,31 @@ def test_predictions_are_valid_distributions(trained_m5, state, action):
     assert p.next_states.shape[1] == 2 and np.isfinite(p.next_states).all()
     assert (p.probs > 0).all() and np.isclose(p.probs.sum(), 1.0)
     assert np.isfinite(p.reward) and 0.0 <= p.terminal <= 1.0 and 0.0 <= p.confidence <= 1.0
+
+
+@pytest.mark.parametrize("n_trees", [1, 3])
+def test_known_after_m_examples_in_every_tree_and_the_flip_is_an_outcome(n_trees):
+    model = FactoredModel(DESC, n_trees=n_trees, m=3, seed=0)
+    e = Experience([2.0, 2.0], 1, -1.0, [3.0, 2.0], False)
+    for forest in model.forests:
+        forest.assign_prob = 1.0  # every tree gets every example: leaf counts 1, 2, 3, 4
+    changes, known = [], []
+    for _ in range(4):
+        changes.append(model.update([e]))
+        known.append(model.query(e.state, 1).known)
+    assert known == [False, False, True, True]
+    assert all(c & Change.OUTCOMES for c in changes[:3])  # counts on the way to m
+    assert not changes[3] & Change.OUTCOMES  # 3 -> 4: known either way
+
+
+def test_known_grows_for_exactly_predicted_linear_outputs():
+    # a stochastic domain (no target noise): M5 predicts the constant reward -1 exactly
+    # after one example, and its leaf counts must still grow for the pair to become known
+    desc = EnvDescription(2, [0.0, 0.0], [10.0, 10.0], 0.0, 1.0, True, True, "line")
+    model = FactoredModel(desc, learner="m5", n_trees=1, m=4, seed=0)
+    e = Experience([2.0, 2.0], 1, -1.0, [3.0, 2.0], False)
+    known = []
+    for _ in range(4):
+        model.update([e])
+        known.append(model.query(e.state, 1).known)
+    assert known == [False, False, False, True]

@@ -1,8 +1,10 @@
+import numpy as np
 import pytest
 
 from conftest import Corridor, run_episodes
 from rl_agent import AGENTS, agent_options, make_agent
 from rl_agent.agents.model_based import ModelBasedAgent
+from rl_agent.models.exploration import MODES
 from rl_env import ENVIRONMENTS, make
 
 CONTINUOUS = {"mcar", "cartpole", "car2to7", "car7to2", "carrandom", "car2to5"}
@@ -77,6 +79,68 @@ def test_same_seed_same_actions():
         return out
 
     assert actions(5) == actions(5)
+    assert actions(5) != actions(6)
+
+
+BONUS = {"unvisitedstates": {"n": 1.0}, "unvisitedactions": {"n": 1.0},
+         "variancenovelty": {"n": 1.0, "v": 1.0}}
+
+
+@pytest.mark.parametrize("history", [0, 1])
+@pytest.mark.parametrize("model", ["tabular", "c45tree", "m5tree", "stump", "linearsplits"])
+@pytest.mark.parametrize("explore", MODES)
+def test_every_exploration_mode_works_with_every_model(explore, model, history):
+    if model == "tabular" and history:
+        pytest.skip("R-MAX takes no history (only with mbs)")
+    env = Corridor()
+    agent = make_agent("modelbased", env.description, seed=0, model=model, explore=explore,
+                       history=history, planner="uct", rollouts=20, **BONUS.get(explore, {}))
+    lengths = run_episodes(agent, env, 2, cap=15)
+    assert all(0 < n <= 15 for n in lengths)
+    assert len(agent._log) == sum(lengths)
+    assert all(len(h) == min(history, i) for i, (_, h) in enumerate(agent._log[: lengths[0]]))
+    agent.close()
+
+
+class SlopeCorridor(Corridor):
+    """The corridor on continuous positions off the grid points: start 0.3, +-1 per move,
+    the goal from 5.8 on; with ``nstates`` 12 agents plan on or learn half-cell bins."""
+
+    def __init__(self):
+        super().__init__()
+        self.pos = 0.3
+
+    def sensation(self):
+        return np.array([self.pos])
+
+    def _apply(self, action):
+        self.pos = min(6.0, max(0.0, self.pos + (1.0 if action else -1.0)))
+        return 10.0 if self.terminal() else -1.0
+
+    def terminal(self):
+        return self.pos >= 5.8
+
+    def reset(self):
+        self.pos = 0.3
+
+
+@pytest.mark.parametrize("continuous", [False, True])
+@pytest.mark.parametrize(
+    "name,options",
+    [("texplore", {"planner": "uct"}), ("modelbased", {"planner": "uct"}), ("rmax", {"m": 2}),
+     ("qlearner", {}), ("sarsa", {}), ("dyna", {"k": 50})],
+)
+def test_every_agent_family_learns_a_small_domain(name, options, continuous):
+    env = SlopeCorridor() if continuous else Corridor()
+    if AGENTS[name].cls is ModelBasedAgent:
+        options = {**options, "rollouts": 200}
+    if continuous:  # (texplore: M5 trees, the release's choice for continuous domains)
+        options = {**options, "nstates": 12, **({"model": "m5tree"} if name == "texplore" else {})}
+    agent = make_agent(name, env.description, seed=4, gamma=0.9, **options)
+    lengths = run_episodes(agent, env, 30, cap=60)
+    # the shortest path is 6 steps; epsilon-greedy agents still take a random step at times
+    assert lengths[0] > 6 and sum(lengths[-5:]) / 5 < 8, lengths
+    agent.close()
 
 
 def test_history_is_zeroed_at_episode_start():
@@ -99,7 +163,8 @@ def test_history_is_zeroed_at_episode_start():
         ({"model": "tabular", "history": 1}, "does not take a history"),
         ({"planner": "vi", "history": 2}, "needs a uct planner or mbs"),
         ({"planner": "mbs"}, "needs the known delay"),
-        ({"explore": "variancenovelty", "history": 1}, "does not take a history yet"),
+        ({"explore": "variancenovelty", "history": 1, "planner": "paralleluct"},
+         "needs a sequential planner"),
         ({"actrate": 0.0}, "actrate"),
         ({"gamma": 1.5}, "gamma"),
         ({"epsilon": 2.0}, "epsilon must be in"),

@@ -146,7 +146,8 @@ class ModelBasedAgent(Agent):
 
     Raises:
         ValueError: for unknown names or incompatible options (R-MAX with a history but
-            not ``mbs``, a history with a planner other than the UCTs or MBS, MBS without one).
+            not ``mbs``, a history with a planner other than the UCTs or MBS, MBS without one,
+            an exploration bonus with a history and a parallel planner).
     """
 
     def __init__(
@@ -198,8 +199,10 @@ class ModelBasedAgent(Agent):
             raise ValueError("the tabular (R-MAX) model does not take a history: use a tree")
         if history and planner_kind not in UCT_KINDS + ("mbs",):
             raise ValueError("a history (delayed domains) needs a uct planner or mbs")
-        if history and planner_kind != "mbs" and explore not in ("greedy", "epsilongreedy"):
-            raise ValueError(f"explore {explore!r} does not take a history yet: use greedy")
+        if (history and planner_kind in ("paralleluct", "delayedparalleluct")
+                and explore not in ("greedy", "epsilongreedy")):
+            raise ValueError(f"explore {explore!r} with a history needs a sequential planner "
+                             "(uct or delayeduct): the parallel model thread drops histories")
         self.description = description
         self.options: dict[str, Any] = {
             "model": model, "planner": planner, "explore": explore, "combo": combo,
@@ -342,7 +345,7 @@ class ModelBasedAgent(Agent):
         if self._realtime is not None:
             self._realtime.submit(experiences, histories)
             return
-        if isinstance(self.model, FactoredModel):
+        if self.history_length:
             changed = self.model.update(experiences, histories)
         else:
             changed = self.model.update(experiences)

@@ -144,8 +144,16 @@ class ExplorationModel(Model):
         """Number of state features."""
         return int(self.min_state.size)
 
-    def update(self, experiences: Sequence[Experience]) -> Change:
+    def update(
+        self,
+        experiences: Sequence[Experience],
+        histories: Sequence[Sequence[int]] | None = None,
+    ) -> Change:
         """Train the wrapped model and record the visited states and actions.
+
+        ``histories`` (the k past actions before each experience) go to the wrapped model,
+        which must take them (a factored model with a history); the bonuses look at the
+        states and actions only.
 
         Returns:
             The wrapped model's change, plus ``Change.OUTCOMES`` when a reward bonus
@@ -157,7 +165,10 @@ class ExplorationModel(Model):
                 the wrapped model rejects the experiences.
         """
         keys = [self._key(e.state) for e in experiences]
-        changed = Change(self.model.update(experiences))
+        if histories is None:
+            changed = Change(self.model.update(experiences))
+        else:
+            changed = Change(self.model.update(experiences, histories))
         new_visit = False
         for key, e in zip(keys, experiences, strict=True):
             new_visit = self._visit(key, e.action) or new_visit
@@ -167,15 +178,20 @@ class ExplorationModel(Model):
             changed |= Change.OUTCOMES
         return changed
 
-    def query(self, state: np.ndarray, action: int) -> Prediction:
+    def query(self, state: np.ndarray, action: int, history: Sequence[int] = ()) -> Prediction:
         """Return the wrapped model's prediction with this mode's reward bonus.
 
+        ``history`` (the last k actions, oldest first) goes to the wrapped model.
+
         Raises:
-            ValueError: if the state has the wrong length or is not finite, or the action is
-                out of range.
+            ValueError: if the state has the wrong length or is not finite, the action is
+                out of range, or the wrapped model rejects the history.
         """
         key = self._key(state)
-        pred = self.model.query(np.array(key), action)
+        if history:
+            pred = self.model.query(np.array(key), action, history)
+        else:
+            pred = self.model.query(np.array(key), action)
         mode = self.mode
         if mode == "unknown":
             if not pred.known:

@@ -16,6 +16,7 @@ from __future__ import annotations
 import copy
 from collections.abc import Callable, Sequence
 
+import numba
 import numpy as np
 
 from rl_agent.models.c45 import C45Tree
@@ -24,7 +25,7 @@ from rl_agent.models.learner import TreeLearner
 from rl_agent.models.linear_splits import LinearSplitsTree
 from rl_agent.models.m5 import M5Tree
 from rl_agent.models.model import Change, Model, Prediction, unknown_prediction
-from rl_agent.models.packed import PackedModel, Packer, query_state
+from rl_agent.models.packed import PackedModel, Packer, _leaf_of, query_state, unpack
 from rl_agent.models.stump import Stump
 from rl_common import EnvDescription, Experience
 from rl_common.seeding import SeedLike, make_rng
@@ -227,7 +228,9 @@ class FactoredModel(Model):
         builds the inputs (as :meth:`inputs`): reward and termination probability are the
         means of their forests' distributions (the reward clipped to the description's
         reward range, which a linear leaf can overshoot); the confidence is (reward +
-        termination + every feature's confidence) / (n + 2).
+        termination + every feature's confidence) / (n + 2). The pair is known when every
+        tree of every forest answers from a leaf holding at least m examples
+        (:func:`known_at`).
 
         Raises:
             ValueError: as :meth:`inputs`.
@@ -248,9 +251,9 @@ class FactoredModel(Model):
         status, states, probs, reward, terminal, confidence = query_state(
             packed.ints, packed.floats, state, int(action), past
         )
-        if status:
-            self.inputs(state, action, history)  # raises the ValueError that explains it
-        return Prediction(states, probs, reward, terminal, confidence, True)
+        x = self.inputs(state, action, history)  # raises the ValueError of a bad status
+        return Prediction(states, probs, reward, terminal, confidence,
+                          bool(known_at(packed.ints, packed.floats, x)))
 
     @property
     def packed(self) -> PackedModel:
@@ -271,3 +274,23 @@ class FactoredModel(Model):
     def nbytes(self) -> int:
         """Bytes held by every forest."""
         return sum(f.nbytes for f in self.forests)
+
+
+@numba.njit(nogil=True, cache=True)
+def known_at(ints, floats, x):  # pragma: no cover (compiled)
+    """Return True if every tree of every forest reaches a leaf of at least m examples at ``x``.
+
+    ``ints`` and ``floats`` are a :class:`PackedModel`'s arrays, ``x`` the inputs (as
+    :meth:`FactoredModel.inputs`). This is what "known" means for a factored model, as
+    R-MAX's m visits for a table: each output's prediction rests on m examples in each
+    tree (generalised by the trees over their leaves' regions). A forest without examples
+    (no non-terminal transition yet for the features) is unknown everywhere.
+    """
+    V = unpack(ints, floats)  # noqa: N806
+    for o in range(V.weights.shape[0]):
+        for s in range(V.n_trees):
+            t = o * V.slots + s
+            j = _leaf_of(V.nodes, V.node_values, V.node_off[t], x)
+            if V.leaf_n[V.leaf_off[t] + j] < V.m:
+                return False
+    return True

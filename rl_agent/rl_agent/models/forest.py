@@ -19,6 +19,7 @@ from enum import StrEnum
 import numba
 import numpy as np
 
+from rl_agent.models.flat_tree import FlatTree, tree_change
 from rl_agent.models.learner import TreeLearner
 from rl_agent.models.model import TOLERANCE, Change
 from rl_common.seeding import SeedLike, make_rng
@@ -105,8 +106,12 @@ class Forest:
         self.full_tree = (
             make_tree(n_inputs, self.rng) if self.combination is Combination.SEPARATE else None
         )
-        if n_trees == 1:
-            self.trees[0].count_cap = 2 * m  # its leaf counts give the confidence
+        for tree in self.trees:
+            # leaf counts below m decide the factored model's known flag; a single tree's,
+            # below 2m, its confidence
+            tree.count_cap = 2 * m if n_trees == 1 else m
+        #: Each tree as it was when its counts below m last changed (the known flag).
+        self._known_refs: list[FlatTree | None] = [None] * n_trees
         self.discrete = self.trees[0].discrete
         self._hits = np.zeros(n_trees)
         self.n_examples = 0
@@ -131,7 +136,9 @@ class Forest:
             ``Change.OUTCOMES`` when the combined distribution may have moved: AVERAGE, a
             tree changed; SEPARATE, the full-data tree changed; BEST, the best tree is
             another one or changed; WEIGHTED, a tree with weight changed or the weights
-            moved by more than :data:`~rl_agent.models.model.TOLERANCE` in sum.
+            moved by more than :data:`~rl_agent.models.model.TOLERANCE` in sum; and, for
+            every combination, a tree's leaf counts below m changed (the factored model's
+            known flag: :func:`~rl_agent.models.factored.known_at`).
             ``Change.CONFIDENCE`` when the confidence may have moved: a tree changed (one
             tree: its leaf counts below 2m, or its predictions, changed). Moves are
             measured against the forest at its last reported change.
@@ -162,9 +169,28 @@ class Forest:
         if self.full_tree is not None:
             full = self.full_tree.add_batch(X, y)
         self.n_examples += n
-        return self._change(changes, full)
+        known = [self._known_moved(t, c) for t, c in enumerate(changes)]
+        return self._change(changes, full, any(known))
 
-    def _change(self, changes: list[Change], full: Change) -> Change:
+    def _known_moved(self, t: int, change: Change) -> bool:
+        """Return True if tree ``t``'s leaf counts capped at m may differ where they last did.
+
+        Those counts decide the factored model's known flag (every tree's leaf holds at
+        least m examples); ``change`` is what the tree's training reported.
+        """
+        if not change:
+            return False
+        tree, ref = self.trees[t].tree, self._known_refs[t]
+        if ref is not None:
+            everywhere = np.full(self.n_inputs, np.inf)
+            counts = tree_change(tree, ref, linear=False, lo=-everywhere, hi=everywhere,
+                                 tol=np.inf, count_cap=self.m)  # the counts only
+            if not counts:
+                return False
+        self._known_refs[t] = tree
+        return True
+
+    def _change(self, changes: list[Change], full: Change, known: bool) -> Change:
         """Combine the trees' changes as :meth:`add_batch` describes."""
         moved = [bool(c & Change.OUTCOMES) for c in changes]
         confidence = any(moved) if self.n_trees > 1 else bool(changes[0])
@@ -185,7 +211,7 @@ class Forest:
             )
             if outcomes:
                 self._reference_weights = weights
-        return (Change.OUTCOMES if outcomes else Change.NONE) | (
+        return (Change.OUTCOMES if outcomes or known else Change.NONE) | (
             Change.CONFIDENCE if confidence else Change.NONE
         )
 

@@ -22,6 +22,7 @@ from rl_agent.models.m5 import (
     flat_linear_tree,
     mispredicted,
     partition,
+    with_counts,
 )
 from rl_common.seeding import SeedLike
 
@@ -59,7 +60,8 @@ class LinearSplitsTree(LinearTreeLearner):
 
     def _learn(self, first: int) -> bool:
         if first > 0 and not mispredicted(self.tree, self.data.X[first:], self.data.y[first:]):
-            return False
+            self.tree = with_counts(self.tree, self.data.X[first:])
+            return True
         arrays = build_linear_splits(
             self.data.X,
             self.data.y,

@@ -4,13 +4,16 @@ After Quinlan's M5 and Wang and Witten's M5', as the release's ``M5Tree`` implem
 A build grows the tree top-down with ``x <= v`` splits that most reduce the standard
 deviation of the outputs, then walks it bottom-up: at every decision node a least-squares
 linear model is fitted and replaces the subtree when its size-penalised error is not worse.
-The tree is rebuilt only when a new example is not predicted exactly.
+The tree is rebuilt only when a new example is not predicted exactly (otherwise only its
+leaf's count grows).
 
 The compiled helpers here (linear fits, flattening, the predicting walk) are shared with
 :mod:`rl_agent.models.linear_splits`.
 """
 
 from __future__ import annotations
+
+from dataclasses import replace
 
 import numba
 import numpy as np
@@ -148,7 +151,8 @@ class M5Tree(LinearTreeLearner):
             self._order = grown
         _insert_sorted(X, self._order, first, n)
         if first > 0 and not mispredicted(self.tree, X[first:], self.data.y[first:]):
-            return False
+            self.tree = with_counts(self.tree, X[first:])
+            return True
         arrays = build_m5(
             X,
             self.data.y,
@@ -184,6 +188,19 @@ def mispredicted(tree: FlatTree, X: np.ndarray, y: np.ndarray) -> bool:  # noqa:
     return bool(
         _any_error(tree.feature, tree.threshold, tree.left, tree.right, tree.leaf, tree.coef, X, y)
     )
+
+
+def with_counts(tree: FlatTree, X: np.ndarray) -> FlatTree:  # noqa: N803
+    """Return a copy of ``tree`` whose leaf counts include the examples ``X``.
+
+    A linear tree that predicts new examples exactly is not rebuilt, but its leaves hold
+    them: the counts say how much data a prediction rests on (the factored model's known
+    flag, a single tree's confidence).
+    """
+    leaf_n = tree.leaf_n.copy()
+    for x in X:
+        leaf_n[tree.find_leaf(x)] += 1
+    return replace(tree, leaf_n=leaf_n)
 
 
 def flat_linear_tree(
