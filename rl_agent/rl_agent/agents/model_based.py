@@ -121,7 +121,8 @@ class ModelBasedAgent(Agent):
             search nodes of ``delayeduct``; with ``mbs``, the known delay k instead (the
             model then takes no history).
         nstates: bins per feature for planning on continuous states (0: plan on exact
-            states).
+            states). The tabular (R-MAX) model then counts the grid points that represent
+            the states (the planner asks it about grid points), not the exact states.
         bins: bins for each feature, comma-separated (``"12,120,4,10"``), instead of one
             ``nstates`` for all.
         m: known threshold (R-MAX; single trees' confidence).
@@ -149,7 +150,8 @@ class ModelBasedAgent(Agent):
 
     Raises:
         ValueError: for unknown names or incompatible options (R-MAX with a history but
-            not ``mbs``, a history with a planner other than the UCTs or MBS, MBS without one).
+            not ``mbs``, a history with a planner other than the UCTs or MBS, MBS without one,
+            an exploration bonus with a history and a parallel planner).
     """
 
     def __init__(
@@ -201,8 +203,10 @@ class ModelBasedAgent(Agent):
             raise ValueError("the tabular (R-MAX) model does not take a history: use a tree")
         if history and planner_kind not in UCT_KINDS + ("mbs",):
             raise ValueError("a history (delayed domains) needs a uct planner or mbs")
-        if history and planner_kind != "mbs" and explore not in ("greedy", "epsilongreedy"):
-            raise ValueError(f"explore {explore!r} does not take a history yet: use greedy")
+        if (history and planner_kind in ("paralleluct", "delayedparalleluct")
+                and explore not in ("greedy", "epsilongreedy")):
+            raise ValueError(f"explore {explore!r} with a history needs a sequential planner "
+                             "(uct or delayeduct): the parallel model thread drops histories")
         self.description = description
         self.options: dict[str, Any] = {
             "model": model, "planner": planner, "explore": explore, "combo": combo,
@@ -222,6 +226,12 @@ class ModelBasedAgent(Agent):
         self.epsilon = epsilon
         #: past actions in the model's inputs (0 with MBS, whose delay is k).
         self.history_length = 0 if planner_kind == "mbs" else history
+        #: The grid R-MAX counts on (None: exact states, or a tree model).
+        self._rmax_grid = (
+            make_discretizer(description.min_state, description.max_state, nstates, bins)
+            if learner == "rmax"
+            else None
+        )
         self.model: Model
         self.planner: Planner
         self.model, self.planner = self._build()
@@ -333,12 +343,21 @@ class ModelBasedAgent(Agent):
         """Train the model, show the planner the experiences, re-plan if the model changed.
 
         With a parallel planner the experiences go to the model thread's queue instead.
+        R-MAX on a grid learns the experiences between the grid points of their states
+        (the log keeps the exact ones).
         """
         self._log.extend(zip(experiences, histories, strict=True))
+        grid = self._rmax_grid
+        if grid is not None:
+            experiences = [
+                Experience(grid.snap(e.state), e.action, e.reward, grid.snap(e.next_state),
+                           e.terminal)
+                for e in experiences
+            ]
         if self._realtime is not None:
             self._realtime.submit(experiences, histories)
             return
-        if isinstance(self.model, FactoredModel):
+        if self.history_length:
             changed = self.model.update(experiences, histories)
         else:
             changed = self.model.update(experiences)
