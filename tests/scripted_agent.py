@@ -90,14 +90,26 @@ class ScriptedAgent:
         return self.states[-1]
 
     def no_answer(self, seconds: float = 0.5) -> bool:
-        """Spin for ``seconds``; return True if no new state arrived."""
+        """Spin for ``seconds``; return True if no new state arrived.
+
+        A re-send of the last state (the env re-sends it when a new subscription matched)
+        is no answer.
+        """
         count = len(self.states)
+        last = self.states[-1] if count else None
         deadline = time.monotonic() + seconds
         while time.monotonic() < deadline:
             self.executor.spin_once(timeout_sec=0.02)
-        return len(self.states) == count
+        return all(_same(s, last) for s in self.states[count:])
 
     def close(self) -> None:
         self.executor.shutdown()
         self.node.destroy_node()
         rclpy.try_shutdown()
+
+
+def _same(a: tuple | None, b: tuple | None) -> bool:
+    """Return True if two received (state, reward, terminal) tuples are equal."""
+    if a is None or b is None:
+        return a is b
+    return a[0].tolist() == b[0].tolist() and a[1:] == b[1:]

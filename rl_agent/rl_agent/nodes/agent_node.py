@@ -83,8 +83,8 @@ PARAMETERS = {
     "max_steps": OptionSpec(
         "max_steps", int, 0,
         help="end an episode after this many actions as the experiment runner does (the "
-        "last reward is learnt, its action not taken); give it the env node's max_steps "
-        "(0: no cap).",
+        "last step is learnt as a truncation, its action not taken); not needed with the "
+        "env node, which marks its own cap's last state truncated (0: no cap).",
     ),
     "range_tolerance": OptionSpec(
         "range_tolerance", float, 100.0,
@@ -469,16 +469,21 @@ class AgentNode(Node):
             self._act(state, self.agent.first_action(state))
             return
         self.episode_reward += reward
-        experience = Experience(self._prev_state, self._prev_action, reward, state, terminal)
-        if terminal:
+        # a time limit's cut (the env's, or this node's max_steps) is not a terminal state
+        truncated = (terminal and msg.truncated) or (
+            not terminal and bool(self.episode_cap) and self.actions >= self.episode_cap
+        )
+        experience = Experience(
+            self._prev_state, self._prev_action, reward, state, terminal and not truncated
+        )
+        if truncated:
+            self.agent.truncate(reward, state)  # learnt, as in the runner; no action taken
+            self._end_episode()
+        elif terminal:
             self.agent.last_action(reward)
             self._end_episode()
         else:
-            action = self.agent.next_action(reward, state)
-            if self.episode_cap and self.actions >= self.episode_cap:
-                self._end_episode()  # learnt; the action is not taken, as in the runner
-            else:
-                self._act(state, action)
+            self._act(state, self.agent.next_action(reward, state))
         if self.store is not None:  # after the answer: the fsync is not in its latency
             self.store.append(experience)
 

@@ -75,10 +75,10 @@ GYM_BOUNDS = ("min_state", "max_state")
 #: ``max_steps`` when not set: the runner's cap of the domain.
 MAX_STEPS = OptionSpec(
     "max_steps", int, -1,
-    help="actions per episode: after this many, the next action starts a new episode "
-    "instead (give the agent node the same max_steps to end it as the experiment runner "
-    "does); -1: the experiment runner's cap of the domain (1000, 100 for the car tasks, "
-    "none for lightworld, stocks and Gymnasium); 0: no cap.",
+    help="actions per episode: the state after this many is published terminal and "
+    "truncated (a time limit's cut, which the agent does not learn as terminal), as the "
+    "experiment runner ends the episode; -1: the runner's cap of the domain (1000, 100 for "
+    "the car tasks, none for lightworld, stocks and Gymnasium); 0: no cap.",
 )
 RESEND_PERIOD = OptionSpec(
     "resend_period", float, 0.5,
@@ -226,11 +226,18 @@ class EnvNode(Node):
         for exp in self.seeds:
             self._seed_pub.publish(experience_to_msg(exp))
 
+    def _capped(self) -> bool:
+        """Return True if ``max_steps`` cut the episode in a state that is not terminal."""
+        return bool(self.max_steps) and self.steps >= self.max_steps and not self.env.terminal()
+
     def _publish_state(self, reward: float) -> None:
         self._reward = reward
         self._sent[STATE_REWARD_TOPIC] = self._matched[STATE_REWARD_TOPIC]
+        truncated = self.env.truncated() or self._capped()
         self._state_pub.publish(
-            state_reward_to_msg(self.env.sensation(), reward, self.env.terminal())
+            state_reward_to_msg(
+                self.env.sensation(), reward, self.env.terminal() or truncated, truncated
+            )
         )
 
     def _on_resend(self) -> None:
@@ -250,13 +257,11 @@ class EnvNode(Node):
             self._publish_state(self._reward)
 
     def _on_action(self, msg: RLAction) -> None:
-        if self.max_steps and self.steps >= self.max_steps and not self.env.terminal():
-            self.get_logger().warning(
-                f"episode capped at max_steps {self.max_steps} actions: action "
-                f"{msg.action} starts a new episode instead (give the agent node the same "
-                "max_steps)"
+        if self._capped():
+            self.get_logger().error(
+                f"rejected action {msg.action}: the episode was cut at max_steps "
+                f"{self.max_steps} (a truncated state); waiting for RLExperimentInfo"
             )
-            self._reset()
             return
         try:
             reward = self.env.apply(msg.action)
