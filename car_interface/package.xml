@@ -7,8 +7,16 @@
   <maintainer email="dev@texplore-ros2.invalid">texplore-ros2 developers</maintainer>
   <license>BSD-3-Clause</license>
 
+  <depend>std_msgs</depend>
+  <depend>geometry_msgs</depend>
+  <depend>builtin_interfaces</depend>
+  <exec_depend>rclpy</exec_depend>
   <exec_depend>rl_common</exec_depend>
+  <exec_depend>rl_env</exec_depend>
   <exec_depend>rl_msgs</exec_depend>
+  <exec_depend>rl_agent</exec_depend>
+  <exec_depend>python3-numpy</exec_depend>
+  <exec_depend>python3-matplotlib</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
 

@@ -38,6 +38,51 @@ def acceleration(velocity: float, throttle: float, brake: float) -> float:
     return DRAG * (IDLE_SPEED * IDLE_SPEED - velocity * velocity) + G * (throttle - brake)
 
 
+def next_velocity(velocity: float, throttle: float, brake: float) -> float:
+    """Return the velocity one step (1/HZ s) later, clipped to [0, MAX_VEL]."""
+    accel = acceleration(velocity, throttle, brake)
+    return min(max(velocity + accel / HZ, 0.0), MAX_VEL)
+
+
+def lagged_pedal(
+    position: float, speed: float, target: float, maximum: float
+) -> tuple[float, float]:
+    """Move a lagging pedal one step towards ``target`` (the release's brake actuator).
+
+    Returns:
+        ``(position, speed)`` one step later: the position moves by the old speed / HZ,
+        clipped to [0, maximum]; the speed relaxes towards ``BRAKE_GAIN * (target -
+        position)`` at rate ``BRAKE_GAIN / HZ``.
+    """
+    moved = speed / HZ
+    speed += (BRAKE_GAIN * (target - position) - speed) * BRAKE_GAIN / HZ
+    return min(max(position + moved, 0.0), maximum), speed
+
+
+def pedal_levels(action: int, throttle_level: int, brake_level: int) -> tuple[int, int]:
+    """Return the pedal target levels (tenths) after ``action``.
+
+    Throttle up/down and brake up/down move that pedal's level by one, within 0 ..
+    MAX_THROTTLE_LEVEL or 0 .. MAX_BRAKE_LEVEL, and set the other pedal's level to 0;
+    NOTHING keeps both.
+
+    Returns:
+        ``(throttle_level, brake_level)``.
+
+    Raises:
+        ValueError: if ``action`` is not one of the five actions.
+    """
+    if action in (THROTTLE_UP, THROTTLE_DOWN):
+        step = 1 if action == THROTTLE_UP else -1
+        return min(max(throttle_level + step, 0), MAX_THROTTLE_LEVEL), 0
+    if action in (BRAKE_UP, BRAKE_DOWN):
+        step = 1 if action == BRAKE_UP else -1
+        return 0, min(max(brake_level + step, 0), MAX_BRAKE_LEVEL)
+    if action == NOTHING:
+        return throttle_level, brake_level
+    raise ValueError(f"action must be 0-4, got {action}")
+
+
 class CarVelocity(Environment):
     """Drive the car at a target velocity by moving the pedal targets; never terminal.
 
@@ -141,23 +186,16 @@ class CarVelocity(Environment):
     def _apply(self, action: int) -> float:
         reward = -10.0 * abs(self.velocity - self.target)
         if self.lag:
-            moved = self.brake_speed / HZ
-            wanted = BRAKE_GAIN * (self.brake_target - self.brake)
-            self.brake_speed += (wanted - self.brake_speed) * BRAKE_GAIN / HZ
-            self.brake = min(max(self.brake + moved, 0.0), MAX_BRAKE)
+            self.brake, self.brake_speed = lagged_pedal(
+                self.brake, self.brake_speed, self.brake_target, MAX_BRAKE
+            )
         else:
             self.brake = self.brake_target
         self.throttle = self.throttle_target
-        accel = acceleration(self.velocity, self.throttle, self.brake)
-        self.velocity = min(max(self.velocity + accel / HZ, 0.0), MAX_VEL)
-        if action in (THROTTLE_UP, THROTTLE_DOWN):
-            step = 1 if action == THROTTLE_UP else -1
-            self.throttle_level = min(max(self.throttle_level + step, 0), MAX_THROTTLE_LEVEL)
-            self.brake_level = 0
-        elif action in (BRAKE_UP, BRAKE_DOWN):
-            step = 1 if action == BRAKE_UP else -1
-            self.brake_level = min(max(self.brake_level + step, 0), MAX_BRAKE_LEVEL)
-            self.throttle_level = 0
+        self.velocity = next_velocity(self.velocity, self.throttle, self.brake)
+        self.throttle_level, self.brake_level = pedal_levels(
+            action, self.throttle_level, self.brake_level
+        )
         return reward
 
     def seed_experiences(self) -> list[Experience]:

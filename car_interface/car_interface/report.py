@@ -1,0 +1,119 @@
+"""The car demo's report: episode rewards from the interface's CSV files, the learning curve.
+
+``python -m car_interface.report --png curve.png run1.csv [run2.csv ...]`` prints each run's
+rewards and the episode it learned by, and plots every run against the near-optimal
+reference level (:func:`car_interface.reference.reference_reward`).
+
+"Learned" (:func:`learned_episode`): the first episode that, with the next two, scores
+within ``LEARNED_MARGIN`` of the reference level.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+
+from car_interface.reference import reference_reward
+
+#: How far below the reference level (reward) an episode may be and count as learned:
+#: 100 is an average velocity error 0.1 m/s above the reference controller's over 10 s.
+LEARNED_MARGIN = 100.0
+#: Consecutive episodes that must be within the margin.
+LEARNED_RUN = 3
+
+
+def read_rewards(path: Path) -> np.ndarray:
+    """Return the ``reward`` column of an interface CSV file, episode by episode.
+
+    Raises:
+        ValueError: if the file has no ``reward`` column or no rows.
+    """
+    with Path(path).open(newline="") as f:
+        rows = list(csv.DictReader(f))
+    if not rows or "reward" not in rows[0]:
+        raise ValueError(f"{path}: no episodes (expected a CSV with a 'reward' column)")
+    return np.array([float(row["reward"]) for row in rows])
+
+
+def learned_episode(
+    rewards: np.ndarray, reference: float, margin: float = LEARNED_MARGIN,
+    run: int = LEARNED_RUN,
+) -> int | None:
+    """Return the first episode (from 1) of ``run`` in a row scoring ``reference - margin`` or more.
+
+    Returns:
+        That episode's number, or None if there is none (the last episodes count only as
+        a whole run of ``run``).
+    """
+    good = np.asarray(rewards) >= reference - margin
+    for start in range(len(good) - run + 1):
+        if good[start:start + run].all():
+            return start + 1
+    return None
+
+
+def plot_learning_curve(
+    path: Path, runs: dict[str, np.ndarray], reference: float, title: str
+) -> None:
+    """Write the episode rewards of every run, and the reference level, as a PNG (Agg)."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+    from matplotlib.ticker import MaxNLocator
+
+    figure = Figure(figsize=(6.4, 3.8), dpi=100, layout="constrained")
+    FigureCanvasAgg(figure)
+    axes = figure.subplots()
+    for label, rewards in runs.items():
+        axes.plot(np.arange(1, len(rewards) + 1), rewards, marker="o", markersize=3,
+                  linewidth=1.0, alpha=0.8, label=label)
+    if len(runs) > 1:
+        longest = max(len(r) for r in runs.values())
+        mean = [np.mean([r[i] for r in runs.values() if len(r) > i]) for i in range(longest)]
+        axes.plot(np.arange(1, longest + 1), mean, color="black", linewidth=2.0, label="mean")
+    axes.axhline(reference, color="tab:green", linestyle="--", linewidth=1.5,
+                 label=f"near-optimal controller ({reference:.0f})")
+    axes.set_title(title)
+    axes.set_xlabel("episode (10 s)")
+    axes.xaxis.set_major_locator(MaxNLocator(integer=True))
+    axes.set_ylabel("episode reward")
+    axes.grid(alpha=0.3)
+    axes.legend(loc="lower right", frameon=False, fontsize="small")
+    figure.savefig(path)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Print each run's rewards and learned episode; write the plot. Returns the exit code."""
+    parser = argparse.ArgumentParser(
+        prog="python -m car_interface.report", description=__doc__.splitlines()[0]
+    )
+    parser.add_argument("csv", nargs="+", type=Path, help="interface CSV files, one per run")
+    parser.add_argument("--png", type=Path, help="write the learning curve here")
+    parser.add_argument("--title", default="TEXPLORE driving the simulated car, 2 -> 5 m/s")
+    args = parser.parse_args(argv)
+    reference = reference_reward()
+    runs = {}
+    for path in args.csv:
+        try:
+            runs[path.stem] = read_rewards(path)
+        except (OSError, ValueError) as exc:
+            print(f"error: {exc}", file=sys.stderr)
+            return 1
+    print(f"near-optimal controller: {reference:.1f} per episode")
+    for name, rewards in runs.items():
+        learned = learned_episode(rewards, reference)
+        verdict = f"learned by episode {learned}" if learned else "not learned"
+        print(f"{name}: {verdict} (3 episodes in a row within {LEARNED_MARGIN:g} of the "
+              f"reference); rewards {' '.join(f'{r:.0f}' for r in rewards)}")
+    if args.png:
+        plot_learning_curve(args.png, runs, reference, args.title)
+        print(f"learning curve: {args.png}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
