@@ -187,8 +187,8 @@ class InterfaceNode(Node):
         for exp in seeds:
             seed_pub.publish(experience_to_msg(exp))
         self._waiting_logged = False
-        self._timer = self.create_timer(self.period, self._tick)
         self.all_periods: list[float] = []
+        self.create_timer(self.period, self._tick)
         self.get_logger().info(
             f"car interface for {domain.description.title!r} at {own['rate']:g} Hz: sensors "
             f"{', '.join(SENSORS)} on {self.topics.velocity_topic}, {self.topics.throttle_topic}"
@@ -242,10 +242,11 @@ class InterfaceNode(Node):
     def _send_safe_state(self, why: str) -> None:
         command = self.core.shutdown()
         self._send(command)
-        for pub in (self._throttle_pub, self._brake_pub):
-            pub.wait_for_all_acked(Duration(seconds=1.0))
+        acked = all([pub.wait_for_all_acked(Duration(seconds=0.25))
+                     for pub in (self._throttle_pub, self._brake_pub)])
         self.get_logger().info(
             f"safe state ({why}): throttle {command.throttle:g}, brake {command.brake:g}"
+            + ("" if acked else " (not acknowledged by every subscriber within 0.25 s)")
         )
 
     def _tick(self) -> None:
