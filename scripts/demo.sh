@@ -80,6 +80,9 @@ name_of() {  # the name of the node with pid $1
   local entry
   for entry in "${nodes[@]}"; do [ "${entry%%:*}" != "$1" ] || echo "${entry#*:}"; done
 }
+_warmup_summary() {  # the compile run's last line
+  tail -n 1 "$1" 2>/dev/null | cut -c1-100
+}
 interrupted() {
   trap '' INT TERM
   stop_nodes
@@ -117,6 +120,25 @@ else
                  -p immediate:=true -p bins:=12,120,4,10)
   fi
 fi
+if [ -z "${env_name}" ] && [ "${agent}" = texplore ] \
+    && ! cmp -s "${STAMPS}/build" "${STAMPS}/car-demo-warm" 2>/dev/null; then
+  # numba compiles TEXPLORE's code on first use (the build drops every cache): minutes on a
+  # busy machine, during which the agent could not act and the car sat in its safe state.
+  # Three short episodes of the same agent in the experiment runner compile it first.
+  log="${WS_ROOT}/log/car_demo_warmup.log"
+  say "compiling TEXPLORE's numba code for the car (once per build; a few minutes; log: ${log#"${WS_ROOT}"/})"
+  warm_out="$(mktemp -d)"
+  if ! _with_progress "compiling" "${log}" _warmup_summary \
+      "${WS_ROOT}/install/rl_experiment/lib/rl_experiment/experiment" --agent texplore \
+      --env car2to5 --model m5tree --history 2 --planner paralleluct --bins 12,120,4,10 \
+      --rollouts 20 --nepisodes 3 --out "${warm_out}/run"; then
+    rm -rf "${warm_out}"
+    tail -n 20 "${log}" >&2
+    die "the compile run failed (see ${log#"${WS_ROOT}"/})"
+  fi
+  rm -rf "${warm_out}"
+  cp "${STAMPS}/build" "${STAMPS}/car-demo-warm"
+fi
 say "starting agent node: agent=${agent} seed=${seed} episodes=${episodes}"
 "${WS_ROOT}/install/rl_agent/lib/rl_agent/agent" --ros-args "${agent_args[@]}" &
 agent_pid=$!
@@ -139,9 +161,13 @@ if [ -n "${env_name}" ]; then
 fi
 # the agent and the car interface both end after the last episode: wait up to 10 s for both
 for _ in $(seq 100); do
-  [ "$(for e in "${nodes[@]}"; do echo "${e#*:}"; done | grep -cxE 'agent|car interface')" -gt 0 ] \
-    || break
-  for e in "${nodes[@]}"; do kill -0 "${e%%:*}" 2>/dev/null || forget "${e%%:*}"; done
+  alive=0
+  for entry in "${nodes[@]}"; do
+    case "${entry#*:}" in
+      agent|"car interface") kill -0 "${entry%%:*}" 2>/dev/null && alive=1 ;;
+    esac
+  done
+  [ "${alive}" -eq 1 ] || break
   sleep 0.1
 done
 say "agent and car interface finished; stopping the simulated car"

@@ -256,8 +256,15 @@ class InterfaceNode(Node):
                 self._waiting_logged = True
             return
         result = self.core.tick(time.monotonic())
+        logger = self.get_logger()
         for level, text in result.logs:
-            getattr(self.get_logger(), "warning" if level == "warn" else level)(text)
+            # one call site per severity: rclpy refuses a call site that changes severity
+            if level == "error":
+                logger.error(text)
+            elif level == "warn":
+                logger.warning(text)
+            else:
+                logger.info(text)
         if result.reset and self._reset_pub is not None:
             self._reset_pub.publish(Float32(data=self.core.config.start_velocity))
         if result.state is not None:

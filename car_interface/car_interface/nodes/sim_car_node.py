@@ -132,7 +132,8 @@ class SimCarNode(Node):
         low_t, high_t, low_b, high_b = self.command_range
         self.get_logger().info(
             f"commands received: {self.received}, rejected: {self.rejected}; throttle "
-            f"{low_t:g}-{high_t:g}, brake {low_b:g}-{high_b:g}"
+            f"{low_t:g}-{high_t:g}, brake {low_b:g}-{high_b:g}; last command: throttle "
+            f"{self.car.throttle_target:g}, brake {self.car.brake_target:g}"
         )
         super().destroy_node()
 
