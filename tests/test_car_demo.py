@@ -1,0 +1,71 @@
+"""The car demo's graph as separate processes: simulated car, car interface, agent node.
+
+A cheap agent (qlearner) keeps these tests short; the demo's TEXPLORE agent is the same
+node with other parameters (docs/car_interface.md has its learning figures).
+"""
+
+import csv
+import re
+import signal
+import subprocess
+
+import pytest
+
+from conftest import WS_ROOT
+from rl_common.testing import NodeProcess, executable
+
+SIM_CAR = executable("car_interface", "sim_car")
+INTERFACE = executable("car_interface", "car_interface")
+AGENT = executable("rl_agent", "agent")
+RANGE = r"throttle ([\d.]+)-([\d.]+), brake ([\d.]+)-([\d.]+)"
+
+
+def assert_in_range(line):
+    low_t, high_t, low_b, high_b = map(float, re.search(RANGE, line).groups())
+    assert 0.0 <= low_t <= high_t <= 0.4 + 1e-6 and 0.0 <= low_b <= high_b <= 1.0 + 1e-6, line
+
+
+def test_demo_runs_episodes_keeps_commands_in_range_and_leaves_nothing_behind(tmp_path):
+    result = subprocess.run(
+        [str(WS_ROOT / "scripts" / "demo.sh"), "--agent", "qlearner", "--episodes", "2",
+         "--seed", "3", "--out", str(tmp_path)],
+        capture_output=True, text=True, timeout=180, stdin=subprocess.DEVNULL,
+    )
+    output = result.stdout + result.stderr
+    assert result.returncode == 0, output
+    assert "Traceback" not in output
+    episodes = re.findall(r"\[car_interface\]: episode (\d+): reward (-?[\d.]+) in (\d+) steps",
+                          output)
+    assert [(e, s) for e, _, s in episodes] == [("1", "100"), ("2", "100")], output
+    assert re.findall(r"Episode (\d+) reward", output) == ["1", "2"]
+    # every command the car took was in range, none rejected, the last one the safe state
+    taken = re.search(r"\[sim_car\]: commands received: (\d+), rejected: 0; " + RANGE, output)
+    assert taken and int(taken.group(1)) > 0, output
+    assert_in_range(taken.group(0))
+    assert "safe state (episodes done): throttle 0, brake 0.5" in output
+    with (tmp_path / "car_demo.csv").open() as f:
+        rows = list(csv.DictReader(f))
+    assert [row["episode"] for row in rows] == ["1", "2"]
+    logged = [float(r) for _, r, _ in episodes]  # one decimal in the log
+    assert [float(row["reward"]) for row in rows] == pytest.approx(logged, abs=0.051)
+    assert (tmp_path / "car_demo.png").read_bytes()[:4] == b"\x89PNG"
+    assert "near-optimal controller: -" in output
+    # no node outlived the demo: nothing runs with this run's CSV path in its arguments
+    ps = subprocess.run(["ps", "-eo", "args"], capture_output=True, text=True).stdout
+    assert str(tmp_path) not in ps
+
+
+def test_interface_commands_the_safe_state_on_stale_sensors_and_on_ctrl_c():
+    params = ["--ros-args", "-p", "sensor_timeout:=0.3", "-p", "episode_steps:=20"]
+    with NodeProcess([SIM_CAR]) as car, NodeProcess([INTERFACE, *params]) as interface, \
+            NodeProcess([AGENT, "--ros-args", "-p", "agent:=qlearner"]):
+        interface.wait_for(r"\[car_interface\]: episode 1: reward", timeout=90)
+        car.proc.send_signal(signal.SIGINT)  # the sensors go silent mid-episode
+        assert car.wait(20) == 130
+        taken = car.wait_for(r"commands received: \d+, rejected: 0; " + RANGE)[0]
+        assert_in_range(taken)
+        interface.wait_for(r"stale sensor\(s\) velocity, throttle, brake .*: safe state")
+        interface.proc.send_signal(signal.SIGINT)
+        assert interface.wait(20) == 130
+    assert "safe state (shutdown): throttle 0, brake 0.5" in interface.output
+    assert "Traceback" not in interface.output + car.output
