@@ -156,7 +156,8 @@ def test_demo_ends_on_a_domain_that_never_ends(env):
 
 
 def test_demo_stops_cleanly_on_ctrl_c():
-    process = subprocess.Popen([str(WS_ROOT / "scripts" / "demo.sh"), "--agent", "texplore"],
+    process = subprocess.Popen([str(WS_ROOT / "scripts" / "demo.sh"), "--env", "taxi",
+                                "--agent", "texplore"],
                                stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
                                stdin=subprocess.DEVNULL)
     lines = []

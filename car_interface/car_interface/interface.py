@@ -10,7 +10,8 @@ messages to publish. An episode goes through four phases:
   agent's first action, however long it takes (the car holds the start velocity).
 - ``RUNNING``: each tick publishes the state, the reward ``-10 |v - target|`` of the
   state the previous action was taken in (as rl_env's car domain pays it) and the
-  current pedal command; the ``episode_steps``-th state after the start is terminal.
+  current pedal command; the ``episode_steps``-th state after the start ends the episode
+  (the node publishes it terminal and truncated: a time limit, not a terminal state).
 - ``ENDED``: the terminal state is out; the agent's RLExperimentInfo starts the next
   episode's ``RESET``.
 

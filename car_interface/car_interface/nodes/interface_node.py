@@ -268,7 +268,9 @@ class InterfaceNode(Node):
         if result.reset and self._reset_pub is not None:
             self._reset_pub.publish(Float32(data=self.core.config.start_velocity))
         if result.state is not None:
-            self._state_pub.publish(state_reward_to_msg(*result.state))
+            state, reward, ended = result.state
+            # the car task has no terminal state: its 10 s episodes end by time (truncated)
+            self._state_pub.publish(state_reward_to_msg(state, reward, ended, truncated=ended))
         if result.command is not None:
             self._send(result.command)
 
