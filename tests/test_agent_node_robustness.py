@@ -144,8 +144,15 @@ def test_bad_messages_are_rejected_and_the_pair_goes_on(injector):
                  r"while serving 'Taxi'"),
             ]
             for msg_type, topic, msg, line in bad:
-                injector.publish(msg_type, topic, msg)
-                agent.wait_for(line)
+                # a volatile reader may drop what a just-matched writer sends at once: retry
+                for attempt in range(4):
+                    injector.publish(msg_type, topic, msg)
+                    try:
+                        agent.wait_for(line, timeout=5.0)
+                        break
+                    except TimeoutError:
+                        if attempt == 3:
+                            raise
                 still_serving(agent, env)
             # run-time parameters: applied, or refused with a reason
             (result,) = injector.set_parameters("rl_agent", agent="qlearner")

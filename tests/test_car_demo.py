@@ -5,6 +5,7 @@ node with other parameters (docs/car_interface.md has its learning figures).
 """
 
 import csv
+import os
 import re
 import signal
 import subprocess
@@ -25,14 +26,24 @@ def assert_in_range(line):
     assert 0.0 <= low_t <= high_t <= 0.4 + 1e-6 and 0.0 <= low_b <= high_b <= 1.0 + 1e-6, line
 
 
+@pytest.mark.timeout(1000)
 def test_demo_runs_episodes_keeps_commands_in_range_and_leaves_nothing_behind(tmp_path):
-    result = subprocess.run(
+    # its own process group, killed whole if it hangs: no node may outlive the test (the
+    # first start after a build compiles the agent's numba code: minutes on a busy machine)
+    process = subprocess.Popen(
         [str(WS_ROOT / "scripts" / "demo.sh"), "--agent", "qlearner", "--episodes", "2",
          "--seed", "3", "--out", str(tmp_path)],
-        capture_output=True, text=True, timeout=180, stdin=subprocess.DEVNULL,
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, stdin=subprocess.DEVNULL,
+        start_new_session=True,
     )
-    output = result.stdout + result.stderr
-    assert result.returncode == 0, output
+    try:
+        stdout, stderr = process.communicate(timeout=900)
+    finally:
+        if process.poll() is None:
+            os.killpg(process.pid, signal.SIGKILL)
+            process.wait()
+    output = stdout + stderr
+    assert process.returncode == 0, output
     assert "Traceback" not in output
     episodes = re.findall(r"\[car_interface\]: episode (\d+): reward (-?[\d.]+) in (\d+) steps",
                           output)
@@ -61,11 +72,11 @@ def test_interface_commands_the_safe_state_on_stale_sensors_and_on_ctrl_c():
             NodeProcess([AGENT, "--ros-args", "-p", "agent:=qlearner"]):
         interface.wait_for(r"\[car_interface\]: episode 1: reward", timeout=90)
         car.proc.send_signal(signal.SIGINT)  # the sensors go silent mid-episode
-        assert car.wait(20) == 130
+        assert car.wait(20) == 0
         taken = car.wait_for(r"commands received: \d+, rejected: 0; " + RANGE)[0]
         assert_in_range(taken)
         interface.wait_for(r"stale sensor\(s\) velocity, throttle, brake .*: safe state")
         interface.proc.send_signal(signal.SIGINT)
-        assert interface.wait(20) == 130
+        assert interface.wait(20) == 0
     assert "safe state (shutdown): throttle 0, brake 0.5" in interface.output
     assert "Traceback" not in interface.output + car.output

@@ -158,10 +158,14 @@ class InterfaceNode(Node):
                 self._csv.flush()
 
         self._state_pub = self.create_publisher(RLStateReward, STATE_REWARD_TOPIC, latched_qos())
-        description_pub = self.create_publisher(
+        self._description_pub = self.create_publisher(
             RLEnvDescription, DESCRIPTION_TOPIC, latched_qos()
         )
-        seed_pub = self.create_publisher(RLEnvSeedExperience, SEED_TOPIC, latched_qos(len(seeds)))
+        self._seed_pub = self.create_publisher(
+            RLEnvSeedExperience, SEED_TOPIC, latched_qos(len(seeds))
+        )
+        self._description, self._seeds = domain.description, seeds
+        self._announced = (0, 0)  # subscribers of the description and seeds last sent to
         self._throttle_pub = self.create_publisher(Float32, self.topics.throttle_cmd_topic, 10)
         self._brake_pub = self.create_publisher(Float32, self.topics.brake_cmd_topic, 10)
         self._reset_pub = (
@@ -183,9 +187,7 @@ class InterfaceNode(Node):
                 cls, topic, lambda msg, n=name, r=read: self._on_sensor(n, *r(msg)),
                 qos_profile_sensor_data,
             )
-        description_pub.publish(description_to_msg(domain.description))
-        for exp in seeds:
-            seed_pub.publish(experience_to_msg(exp))
+        self._announce()
         self._waiting_logged = False
         self.all_periods: list[float] = []
         self.create_timer(self.period, self._tick)
@@ -249,7 +251,23 @@ class InterfaceNode(Node):
             + ("" if acked else " (not acknowledged by every subscriber within 0.25 s)")
         )
 
+    def _announce(self) -> None:
+        """Publish the description and the seeds; remember who subscribed to them then."""
+        self._announced = (self._description_pub.get_subscription_count(),
+                           self._seed_pub.get_subscription_count())
+        self._description_pub.publish(description_to_msg(self._description))
+        for exp in self._seeds:
+            self._seed_pub.publish(experience_to_msg(exp))
+
     def _tick(self) -> None:
+        # a volatile subscriber (the agent node's) gets nothing sent before it matched: send
+        # the description and seeds again when a new one appeared, as the env node does
+        subscribers = (self._description_pub.get_subscription_count(),
+                       self._seed_pub.get_subscription_count())
+        if any(now > then for now, then in zip(subscribers, self._announced, strict=True)):
+            self._announce()
+        else:
+            self._announced = subscribers  # fewer: a later one is new again
         if self.core.phase is Phase.RESET and self.count_subscribers(STATE_REWARD_TOPIC) == 0:
             if not self._waiting_logged:
                 self.get_logger().info("waiting for an agent to subscribe to the states")
