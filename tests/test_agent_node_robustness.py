@@ -144,14 +144,16 @@ def test_bad_messages_are_rejected_and_the_pair_goes_on(injector):
                  r"while serving 'Taxi'"),
             ]
             for msg_type, topic, msg, line in bad:
-                # a volatile reader may drop what a just-matched writer sends at once: retry
-                for attempt in range(4):
+                # retried: a volatile reader may drop what a just-matched writer sends at
+                # once, and the agent keeps only the newest state (depth 1) while the pair
+                # streams hundreds of states a second, so an injected state can be replaced
+                for attempt in range(20):
                     injector.publish(msg_type, topic, msg)
                     try:
-                        agent.wait_for(line, timeout=5.0)
+                        agent.wait_for(line, timeout=2.0)
                         break
                     except TimeoutError:
-                        if attempt == 3:
+                        if attempt == 19:
                             raise
                 still_serving(agent, env)
             # run-time parameters: applied, or refused with a reason

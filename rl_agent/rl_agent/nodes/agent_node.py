@@ -280,7 +280,8 @@ class AgentNode(Node):
         self.create_subscription(
             RLEnvSeedExperience, SEED_TOPIC, self._on_seed, stream_qos(SEED_QUEUE_DEPTH)
         )
-        self.create_subscription(RLStateReward, STATE_REWARD_TOPIC, self._on_state, stream_qos(1))
+        # depth 10: a state another publisher sends must not displace the env's (a wedge)
+        self.create_subscription(RLStateReward, STATE_REWARD_TOPIC, self._on_state, stream_qos())
         self.create_timer(0.25, self._on_timer)
         if fixed is not None:
             self._adopt(fixed)
