@@ -5,10 +5,11 @@ env node's part of docs/protocol.md for a car: publishes the description of rl_e
 velocity domain (start and target velocity from the parameters), its seed experiences, and
 ``rl_env/rl_state_reward`` at ``rate`` Hz, ``[target, velocity, throttle, brake]`` from the
 sensors with reward ``-10 |v - target|``, ``episode_steps`` steps per episode, the last one
-terminal; it turns ``rl_agent/rl_action`` into commanded pedal positions and starts the next
-episode on ``rl_agent/rl_experiment_info`` (a reset request to the car, then the start state
-once the car is back at the start velocity). The logic and its safety rules are in
-:mod:`car_interface.interface`; ``car_interface --help`` lists every parameter.
+terminal and truncated (a time limit); it turns ``rl_agent/rl_action`` into commanded pedal
+positions and starts the next episode on ``rl_agent/rl_experiment_info`` (a reset request
+to the car, then the start state once the car is back at the start velocity). The logic
+and its safety rules are in :mod:`car_interface.interface`; ``car_interface --help`` lists
+every parameter.
 """
 
 from __future__ import annotations
