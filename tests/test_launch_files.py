@@ -124,3 +124,16 @@ def test_env_agent_launch_gives_both_nodes_the_cap_and_ends_with_the_agent(
     (on_exit,) = handler.args
     assert on_exit.kwargs["target_action"] is agent
     assert [type(a).__name__ for a in on_exit.kwargs["on_exit"]] == ["Shutdown"]
+
+
+def test_car_demo_launch_ends_when_the_agent_or_the_interface_exits(monkeypatch):
+    # the agent's episodes can change at run time: the other nodes must not be left waiting
+    path = WS_ROOT / "car_interface" / "launch" / "car_demo.launch.py"
+    actions = entities(load(path, monkeypatch).generate_launch_description())
+    nodes = {e.kwargs["executable"]: e for e in actions if type(e).__name__ == "Node"}
+    handlers = [e.args[0] for e in actions if type(e).__name__ == "RegisterEventHandler"]
+    targets = {h.kwargs["target_action"].kwargs["executable"]: h for h in handlers}
+    assert set(targets) == {"agent", "car_interface"}
+    for exe, on_exit in targets.items():
+        assert on_exit.kwargs["target_action"] is nodes[exe]
+        assert [type(a).__name__ for a in on_exit.kwargs["on_exit"]] == ["Shutdown"]

@@ -3,12 +3,15 @@
 ``ros2 launch car_interface car_demo.launch.py`` (arguments: ``episodes``, default 20;
 ``seed``, default 1; ``csv``, default empty: no file). The agent and the interface exit
 after the episodes, the simulated car when the interface has gone, so the launch ends.
+When the agent or the interface exits first (its episodes changed by ``ros2 param set``,
+or an error), the launch shuts the others down rather than leave them waiting.
 The agent is texplore with M5 trees, a history of 2 actions and real-time parallel UCT
 answering each state at once (the car's interface keeps the 10 Hz clock).
 """
 
 from launch import LaunchDescription
-from launch.actions import DeclareLaunchArgument
+from launch.actions import DeclareLaunchArgument, RegisterEventHandler, Shutdown
+from launch.event_handlers import OnProcessExit
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
@@ -25,10 +28,24 @@ AGENT = {
 
 
 def generate_launch_description() -> LaunchDescription:
-    """Return the three nodes with their parameters."""
+    """Return the three nodes with their parameters, ending with the agent or the interface."""
     episodes = LaunchConfiguration("episodes")
     seed = LaunchConfiguration("seed")
     csv = LaunchConfiguration("csv")
+    interface = Node(
+        package="car_interface",
+        executable="car_interface",
+        name="car_interface",
+        output="screen",
+        parameters=[{"episodes": episodes, "seed": seed, "csv": csv}],
+    )
+    agent = Node(
+        package="rl_agent",
+        executable="agent",
+        name="rl_agent",
+        output="screen",
+        parameters=[{**AGENT, "seed": seed, "episodes": episodes}],
+    )
     return LaunchDescription(
         [
             DeclareLaunchArgument("episodes", default_value="20", description="episodes to run"),
@@ -43,19 +60,13 @@ def generate_launch_description() -> LaunchDescription:
                 output="screen",
                 parameters=[{"exit_with_commander": True}],
             ),
-            Node(
-                package="car_interface",
-                executable="car_interface",
-                name="car_interface",
-                output="screen",
-                parameters=[{"episodes": episodes, "seed": seed, "csv": csv}],
-            ),
-            Node(
-                package="rl_agent",
-                executable="agent",
-                name="rl_agent",
-                output="screen",
-                parameters=[{**AGENT, "seed": seed, "episodes": episodes}],
-            ),
+            interface,
+            agent,
+        ]
+        + [
+            RegisterEventHandler(
+                OnProcessExit(target_action=node, on_exit=[Shutdown(reason=f"{name} ended")])
+            )
+            for node, name in ((agent, "the agent node"), (interface, "the car interface"))
         ]
     )
