@@ -372,7 +372,10 @@ def run_node(
     code 2, never as a traceback. Ctrl-C (SIGINT) and SIGTERM stop the node cleanly: the
     callback that is running finishes (rclpy's own signal handlers, which would invalidate
     its context, are off), the loop ends and the node is destroyed (its files flushed and
-    closed); further signals are ignored until then.
+    closed); further signals are ignored from then on. They stay ignored when this returns
+    (the process's last step: its caller exits with the code), as one arriving while the
+    interpreter exits would kill the process (exit code -2): ``ros2 launch`` sends SIGINT
+    to every node when one ends, also to those ending on their own at the same time.
 
     Returns:
         The process exit code: 0 on a normal end and after SIGINT or SIGTERM, 2 on bad
@@ -385,7 +388,9 @@ def run_node(
         return code
     stop = _Stop()
     # also when started with SIGINT ignored (a background job of a shell script)
-    previous = {sig: signal.signal(sig, stop) for sig in (signal.SIGINT, signal.SIGTERM)}
+    stopping = (signal.SIGINT, signal.SIGTERM)
+    for sig in stopping:
+        signal.signal(sig, stop)
     node = None
     try:
         rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
@@ -406,12 +411,10 @@ def run_node(
     except ExternalShutdownException:
         pass
     finally:
-        # a further Ctrl-C or SIGTERM must not cut the clean-up short
-        for sig in previous:
+        # a further Ctrl-C or SIGTERM must cut neither the clean-up nor the exit short
+        for sig in stopping:
             signal.signal(sig, signal.SIG_IGN)
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()
-        for sig, handler in previous.items():
-            signal.signal(sig, handler)
     return EXIT_DONE
