@@ -153,6 +153,23 @@ class RecordingUCT(UCT):
         super().plan_on_packed(packed)
 
 
+class StallingUCT(UCT):
+    """A UCT whose second chunk of rollouts from state 1 stalls for ``STALL`` seconds (once)."""
+
+    STALL = 3.0
+
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        self.chunks_from_1 = 0
+
+    def search(self, state, history, rollouts):
+        super().search(state, history, rollouts)
+        if state[0] == 1.0:
+            self.chunks_from_1 += 1
+            if self.chunks_from_1 == 2:
+                time.sleep(self.STALL)  # the search lock held, as a long chunk would
+
+
 class FailingUCT(UCT):
     def search(self, state, history, rollouts):
         raise FloatingPointError("the planner broke")
@@ -185,6 +202,21 @@ def test_actions_keep_coming_while_a_slow_model_update_runs(wait):
         assert model.finished == 1 and rt.stats.updates == 1
     finally:
         model.release.set()
+        rt.close()
+
+
+def test_the_deadline_does_not_wait_for_a_chunk_under_way():
+    rt = realtime(FactoredModel(CHAIN, seed=1), StallingUCT, period=0.5, wait=True)
+    try:
+        rt.act(np.array([0.0]), (), time.perf_counter())  # compiles; then plans from 0
+        started = time.perf_counter()
+        action = rt.act(np.array([1.0]), (), started)
+        took = time.perf_counter() - started
+        # the action left by the first chunk from 1, at the 0.5 s deadline, not after the stall
+        assert took < StallingUCT.STALL / 2, took
+        assert rt.planner.chunks_from_1 == 2  # the stalling chunk was under way
+        assert action in range(CHAIN.num_actions)
+    finally:
         rt.close()
 
 

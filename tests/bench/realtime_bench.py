@@ -303,8 +303,8 @@ def run(args: argparse.Namespace, rate: float) -> None:
     periods = np.diff(publishes)[consecutive]
     lateness = publishes - arrivals - period
     latency = publishes - arrivals
-    updates = len(stats.update_seconds) - len(stats0.update_seconds)
-    durations = np.array(stats.update_seconds[len(stats0.update_seconds):])
+    updates = stats.updates - stats0.updates
+    durations = np.array(stats.update_seconds[-updates:] if updates else ())
     rollouts = stats.rollouts - stats0.rollouts
     plan_seconds = stats.plan_seconds - stats0.plan_seconds
     window = [s for s in samples if s[0] >= samples[-1][0] - args.window] if samples else []

@@ -235,6 +235,10 @@ class Packer:
              [desc.min_state, desc.max_state]],
             np.float64,
         )
+        # read-only, views included: a pack may be shared with a planning thread, and one
+        # type of array (not writable and read-only ones) keeps the compiled code to one
+        # specialisation
+        ints.flags.writeable = floats.flags.writeable = False
         return PackedModel(ints, floats, generation, unpack(ints, floats))
 
 

@@ -5,20 +5,22 @@ The paper's RTMBA architecture (section 3.1). Three threads share lock-guarded s
 - acting (the caller: the agent node's callback or the runner's loop): :meth:`submit`
   queues each experience for the model and returns at once; :meth:`act` moves the
   planning root to the new state and returns the greedy action of the search at its
-  deadline. It never waits on learning, and on planning only for the end of one short
-  chunk of rollouts (``chunk_seconds``).
+  deadline. It never waits on learning; on planning only for the end of one short chunk
+  of rollouts (``chunk_seconds``), and then only if no chunk has finished from the new
+  root by the deadline (at once in the immediate mode).
 - model learning: takes every queued experience, trains the model, and publishes the
   result for the planner by reference swap: a :class:`FactoredModel` publishes its packed
-  forests (a :class:`~rl_agent.models.packed.PackedModel` plus its generation, its arrays
-  made read-only before they are published: a later update packs new arrays, reusing the
-  pieces of unchanged trees, and never writes into a published one), so the planner never
+  forests (a :class:`~rl_agent.models.packed.PackedModel` plus its generation, read-only
+  arrays: a later update packs new arrays, reusing the pieces of unchanged trees, and
+  never writes into a published one), so the planner never
   waits on training and never sees a half-built model; any other
   model is updated under the model lock, which the planner holds while it asks that model.
 - planning: runs UCT rollouts from the latest root against the latest published model,
   one chunk at a time; it alone touches the search tables (the acting thread reads the
-  root's values under the search lock, between chunks). A new model generation is taken
-  between chunks: :meth:`UCT.plan_on_new_model` is O(1), caps and cached predictions are
-  re-validated lazily.
+  root's values under the search lock, between chunks; at a deadline it takes the greedy
+  action the planning thread leaves after each chunk, without waiting). A new model
+  generation is taken between chunks: :meth:`UCT.plan_on_new_model` is O(1), caps and
+  cached predictions are re-validated lazily.
 
 Timing modes: ``wait=True`` (the release's behaviour) returns the action ``period``
 seconds after the step began; ``wait=False`` returns at once with the best action found so
@@ -39,6 +41,7 @@ from __future__ import annotations
 
 import threading
 import time
+from collections import deque
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
@@ -46,10 +49,12 @@ import numpy as np
 
 from rl_agent.models.factored import FactoredModel
 from rl_agent.models.model import Change, Model
-from rl_agent.models.packed import PackedModel
 from rl_agent.planners.uct import UCT
 from rl_agent.realtime.workers import Worker, WorkerError
 from rl_common import Experience
+
+#: Update durations :class:`RealTimeStats` keeps (the memory stays bounded).
+UPDATE_HISTORY = 10_000
 
 
 @dataclass(frozen=True)
@@ -63,7 +68,8 @@ class RealTimeStats:
         planner_cpu: CPU seconds of the planning thread.
         updates: model updates (batches of queued experiences trained on).
         changes: updates that changed the model (a new generation published).
-        update_seconds: wall seconds of each update, in order (train and publish).
+        update_seconds: wall seconds of each of the last :data:`UPDATE_HISTORY` updates,
+            oldest first (train and publish).
         learner_cpu: CPU seconds of the model-learning thread.
     """
 
@@ -87,6 +93,8 @@ class RealTimePlanner:
         rollouts: if > 0, the reproducible mode instead (see the module docstring): each
             action waits for the model to train on every queued experience, then for
             exactly this many rollouts from its state.
+        histories: the model takes the past actions with each experience (a model with a
+            history); a :class:`FactoredModel` always gets them.
         chunk_seconds: planning time between two looks at the root and the model (the
             acting thread waits at most about this long for the search tables).
         clock: the monotonic clock of the deadlines.
@@ -103,6 +111,7 @@ class RealTimePlanner:
         period: float,
         wait: bool = True,
         rollouts: int = 0,
+        histories: bool = False,
         chunk_seconds: float = 0.002,
         clock: Callable[[], float] = time.perf_counter,
     ) -> None:
@@ -113,6 +122,7 @@ class RealTimePlanner:
         self.period = float(period)
         self.wait = bool(wait)
         self.rollouts = int(rollouts)
+        self.histories = bool(histories)
         self.chunk_seconds = float(chunk_seconds)
         self.clock = clock
         self._packs = isinstance(model, FactoredModel)
@@ -123,6 +133,7 @@ class RealTimePlanner:
         self._queued = threading.Condition(self._state_lock)
         self._root: tuple[np.ndarray, tuple[int, ...]] | None = None
         self._root_rollouts = 0  # rollouts run from the current root
+        self._best: tuple[object, int] | None = None  # (root, its greedy action) after a chunk
         self._progress = threading.Condition(self._state_lock)
         self._root_set = threading.Event()
         self._training = False
@@ -132,7 +143,7 @@ class RealTimePlanner:
         self._planner_cpu = 0.0
         self._updates = 0
         self._changes = 0
-        self._update_seconds: list[float] = []
+        self._update_seconds: deque[float] = deque(maxlen=UPDATE_HISTORY)
         self._learner_cpu = 0.0
         if self._packs:  # plan on what the model knows now (None: nothing yet)
             self._published = model.packed if model.reward_forest.n_examples else None
@@ -186,6 +197,10 @@ class RealTimePlanner:
             if left > 0:
                 time.sleep(left)
             self.check()
+            with self._state_lock:
+                best = self._best
+            if best is not None and best[0] is root:
+                return best[1]  # the planner's choice after its last chunk: no wait
         with self._search_lock:
             return self.planner.greedy_action(*root)
 
@@ -266,12 +281,12 @@ class RealTimePlanner:
             if self._packs:
                 changed = self.model.update(experiences, histories) & Change.OUTCOMES
                 packed = self.model.packed if changed else None
-            else:
+            else:  # another model (an exploration wrapper, R-MAX) takes histories if it has one
                 with self._model_lock:
-                    changed = self.model.update(experiences) & Change.OUTCOMES
+                    result = (self.model.update(experiences, histories) if self.histories
+                              else self.model.update(experiences))
+                changed = result & Change.OUTCOMES
                 packed = None
-            if packed is not None:
-                _freeze(packed)
             with self._progress:
                 if changed:
                     self._published = packed if self._packs else object()
@@ -311,9 +326,13 @@ class RealTimePlanner:
                         self.planner.search(*root, min(chunk, left))
                 elapsed = self.clock() - start
                 done = self.planner.last_rollouts
+                waits = self.wait and not self.rollouts  # act() reads it at the deadline
+                best = self.planner.greedy_action(*root) if waits else None
             with self._progress:
                 if self._root is root:
                     self._root_rollouts += done
+                    if best is not None:
+                        self._best = (root, best)
                     self._progress.notify_all()
                 self._rollouts += done
                 self._plan_seconds += elapsed
@@ -323,12 +342,3 @@ class RealTimePlanner:
                 chunk = min(2 * chunk, 1 << 16)
             elif elapsed > self.chunk_seconds and chunk > 1:
                 chunk //= 2
-
-
-def _freeze(packed: PackedModel) -> None:
-    """Make every array of ``packed`` read-only (its two arrays and their decoded views)."""
-    arrays = [packed.ints, packed.floats]
-    if packed.views is not None:
-        arrays += [a for a in packed.views if isinstance(a, np.ndarray)]
-    for array in arrays:
-        array.flags.writeable = False
