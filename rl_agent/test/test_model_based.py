@@ -5,6 +5,7 @@ from conftest import Corridor, run_episodes
 from rl_agent import AGENTS, agent_options, make_agent
 from rl_agent.agents.model_based import ModelBasedAgent
 from rl_agent.models.exploration import MODES
+from rl_common import Experience
 from rl_env import ENVIRONMENTS, make
 
 CONTINUOUS = {"mcar", "cartpole", "car2to7", "car7to2", "carrandom", "car2to5"}
@@ -166,8 +167,6 @@ def test_history_is_zeroed_at_episode_start():
         ({"model": "tabular", "history": 1}, "does not take a history"),
         ({"planner": "vi", "history": 2}, "needs a uct planner or mbs"),
         ({"planner": "mbs"}, "needs the known delay"),
-        ({"explore": "variancenovelty", "history": 1, "planner": "paralleluct"},
-         "needs a sequential planner"),
         ({"actrate": 0.0}, "actrate"),
         ({"gamma": 1.5}, "gamma"),
         ({"epsilon": 2.0}, "epsilon must be in"),
@@ -229,3 +228,35 @@ def test_every_agent_runs_on_every_domain(agent_name, env_name, saved_qtables):
         else:
             action = agent.next_action(reward, env.sensation())
     agent.close()
+
+
+@pytest.mark.parametrize("planner", ["uct", "paralleluct"])
+def test_max_experiences_caps_what_is_learnt_and_saved(planner, tmp_path):
+    env = Corridor()
+    agent = make_agent("texplore", env.description, seed=3, rollouts=20, planner=planner,
+                       max_experiences=7)
+    agent.seed_with([Experience([0.0], 1, -1.0, [1.0], False)] * 2)
+    assert agent.learning
+    lengths = run_episodes(agent, env, 3)  # acting goes on after the cap
+    assert len(lengths) == 3 and not agent.learning
+    if agent._realtime is not None:  # noqa: SLF001
+        agent._realtime.drain()  # noqa: SLF001
+    assert agent.model.reward_forest.n_examples == 7  # the 2 seeds and 5 steps
+    agent.save(tmp_path / "a.npz")
+    with np.load(tmp_path / "a.npz") as saved:
+        assert len(saved["actions"]) == 7
+    agent.close()
+    with pytest.raises(ValueError, match="max_experiences must be >= 0"):
+        make_agent("texplore", env.description, max_experiences=-1)
+
+
+def test_paralleluct_gives_an_exploring_model_its_histories():
+    # the reproducible mode acts as the sequential agent does, bit for bit: with the model
+    # thread dropping the histories the wrapped model would learn, and so act, otherwise
+    runs = []
+    for planner in ("uct", "paralleluct"):
+        env = Corridor()
+        with make_agent("modelbased", env.description, seed=2, rollouts=30, history=1,
+                        explore="unknown", planner=planner) as agent:
+            runs.append(run_episodes(agent, env, 3))
+    assert runs[0] == runs[1], runs

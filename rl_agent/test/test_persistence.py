@@ -108,7 +108,7 @@ def test_bad_records_are_refused(tmp_path):
         store.append(Experience(np.zeros(2), 3, 0.0, np.zeros(2), False))
     with pytest.raises(ValueError, match="2 features"):
         store.append(Experience(np.zeros(3), 0, 0.0, np.zeros(3), False))
-    assert store.records == []
+    assert store.records == [] and store.count == 0
 
 
 def test_restore_without_snapshot_replays_the_whole_log(tmp_path):

@@ -176,6 +176,15 @@ class Agent(ABC):
         """Learn from experiences given before the first episode (ignored by default)."""
         return None
 
+    @property
+    def learning(self) -> bool:
+        """True while the next experience will be learnt from.
+
+        False once the agent learns no more (a memory cap reached): it goes on acting on
+        what it has learnt.
+        """
+        return True
+
     def save(self, path: str | Path) -> None:
         """Write the learned state to ``path`` (npz/JSON, never pickle).
 

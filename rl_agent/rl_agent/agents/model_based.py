@@ -26,7 +26,7 @@ from rl_agent.planners.policy_iteration import PolicyIteration
 from rl_agent.planners.sweeping import PrioritizedSweeping
 from rl_agent.planners.uct import UCT
 from rl_agent.planners.value_iteration import ValueIteration
-from rl_agent.realtime import RealTimePlanner
+from rl_agent.realtime import RealTimePlanner, RealTimeStats
 from rl_common import Agent, EnvDescription, Experience
 from rl_common.seeding import SeedLike, make_rng, spawn_rngs
 
@@ -144,6 +144,11 @@ class ModelBasedAgent(Agent):
         maxnodes: UCT's cap on the rows of its node table and of its prediction table; a
             full table drops its least recently used half (0: as many as 32 MiB of
             tables hold, 32768 for the car's 4 features and 7 actions).
+        max_experiences: the memory cap: learn from this many experiences (seeds
+            included), then no more (0: no cap). What grows with the experiences is the
+            model's training data and the log :meth:`save` writes (docs/agents.md gives
+            measured sizes); once the cap is reached the agent acts and plans on the
+            model it has (:attr:`learning` is False).
         seed: seed of the agent's random stream; the model learner, the planner and the
             acting thread's exploration each draw from their own child stream
             (:func:`rl_common.seeding.spawn_rngs`; a :meth:`load` spawns new ones).
@@ -177,6 +182,7 @@ class ModelBasedAgent(Agent):
         rollouts: int = 0,
         maxnodes: int = 0,
         immediate: bool = False,
+        max_experiences: int = 0,
         seed: SeedLike = None,
     ) -> None:
         learner = _choice(MODEL_NAMES, model, "model")
@@ -194,26 +200,23 @@ class ModelBasedAgent(Agent):
             raise ValueError(f"epsilon must be in [0, 1], got {epsilon}")
         if not 0 <= lambda_ <= 1:
             raise ValueError(f"lambda must be in [0, 1], got {lambda_}")
-        if history < 0 or nstates < 0 or rollouts < 0 or maxnodes < 0 or nmodels < 1:
-            raise ValueError("history, nstates, rollouts and maxnodes must be >= 0 and "
-                             "nmodels >= 1")
+        if min(history, nstates, rollouts, maxnodes, max_experiences) < 0 or nmodels < 1:
+            raise ValueError("history, nstates, rollouts, maxnodes and max_experiences must "
+                             "be >= 0 and nmodels >= 1")
         if planner_kind == "mbs" and not history:
             raise ValueError("the mbs planner needs the known delay as history (>= 1)")
         if learner == "rmax" and history and planner_kind != "mbs":
             raise ValueError("the tabular (R-MAX) model does not take a history: use a tree")
         if history and planner_kind not in UCT_KINDS + ("mbs",):
             raise ValueError("a history (delayed domains) needs a uct planner or mbs")
-        if (history and planner_kind in ("paralleluct", "delayedparalleluct")
-                and explore not in ("greedy", "epsilongreedy")):
-            raise ValueError(f"explore {explore!r} with a history needs a sequential planner "
-                             "(uct or delayeduct): the parallel model thread drops histories")
         self.description = description
         self.options: dict[str, Any] = {
             "model": model, "planner": planner, "explore": explore, "combo": combo,
             "nmodels": nmodels, "reltrans": reltrans, "history": history, "nstates": nstates,
             "bins": bins, "m": m, "v": v, "n": n, "gamma": gamma, "lambda": lambda_,
             "epsilon": epsilon, "actrate": actrate, "rollouts": rollouts, "maxnodes": maxnodes,
-            "immediate": immediate, "seed": seed if isinstance(seed, int) else None,
+            "immediate": immediate, "max_experiences": max_experiences,
+            "seed": seed if isinstance(seed, int) else None,
         }
         self._learner = learner
         self._planner_kind = planner_kind
@@ -305,7 +308,8 @@ class ModelBasedAgent(Agent):
             return None
         o = self.options
         return RealTimePlanner(self.model, self.planner, period=1.0 / o["actrate"],
-                               wait=not o["immediate"], rollouts=o["rollouts"])
+                               wait=not o["immediate"], rollouts=o["rollouts"],
+                               histories=self.history_length > 0)
 
     def _restart(self) -> None:
         """Forget the current episode."""
@@ -344,8 +348,14 @@ class ModelBasedAgent(Agent):
 
         With a parallel planner the experiences go to the model thread's queue instead.
         R-MAX on a grid learns the experiences between the grid points of their states
-        (the log keeps the exact ones).
+        (the log keeps the exact ones). Beyond ``max_experiences`` nothing is learnt.
         """
+        cap = self.options["max_experiences"]
+        if cap:
+            room = max(0, cap - len(self._log))
+            experiences, histories = experiences[:room], histories[:room]
+            if not experiences:
+                return
         self._log.extend(zip(experiences, histories, strict=True))
         grid = self._rmax_grid
         if grid is not None:
@@ -382,6 +392,17 @@ class ModelBasedAgent(Agent):
     def last_action(self, reward: float) -> None:
         """Learn from the step that ended the episode."""
         self._learn(reward, self._prev_state, True)
+
+    @property
+    def realtime_stats(self) -> RealTimeStats | None:
+        """The background threads' figures so far (None without a parallel planner)."""
+        return None if self._realtime is None else self._realtime.stats
+
+    @property
+    def learning(self) -> bool:
+        """False once ``max_experiences`` experiences were learnt from."""
+        cap = self.options["max_experiences"]
+        return not cap or len(self._log) < cap
 
     def seed_with(self, experiences: Sequence[Experience]) -> None:
         """Train the model on the environment's seed experiences and re-plan."""

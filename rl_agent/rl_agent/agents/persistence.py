@@ -157,7 +157,11 @@ class SaveDirectory:
         else:
             _write_atomically(meta, json.dumps(run, indent=1).encode())
         self._record = struct.Struct(f"<Bid{self.num_features}d{self.num_features}d")
+        #: the log's records ``(experience, is_seed)`` when it was opened, until
+        #: :meth:`restore` replays and releases them (appended records are not kept).
         self.records = self._read_log()
+        #: records in the log (opened with, plus appended).
+        self.count = len(self.records)
         self._log = open(self.path / "experiences.log", "ab")  # noqa: SIM115 (kept open)
         if self._log.tell() == 0:
             self._write(_HEAD.pack(MAGIC, self.num_features))
@@ -214,7 +218,7 @@ class SaveDirectory:
         flags = (TERMINAL if e.terminal else 0) | (SEED if seed else 0)
         body = self._record.pack(flags, e.action, e.reward, *e.state, *e.next_state)
         self._write(body + _CRC.pack(zlib.crc32(body)))
-        self.records.append((e, seed))
+        self.count += 1
 
     def snapshots(self) -> list[tuple[int, Path]]:
         """Return ``(records covered, file)`` of every snapshot, newest last."""
@@ -231,7 +235,7 @@ class SaveDirectory:
         Returns:
             True if written, False if the agent has no learned state to save.
         """
-        count = len(self.records)
+        count = self.count
         target = self.path / f"agent-{count}.npz"
         tmp = self.path / f"agent-{count}.npz.tmp"
         try:
@@ -251,7 +255,8 @@ class SaveDirectory:
         """Bring the fresh ``agent`` to where the log ends: snapshot, then the records after it.
 
         A snapshot that covers more records than the log holds (its log lost) or that the
-        agent cannot load is skipped; the whole log is replayed instead.
+        agent cannot load is skipped; the whole log is replayed instead. Call it once, right
+        after opening: it releases :attr:`records`.
 
         Raises:
             ValueError: if the agent rejects a snapshot it should be able to load.
@@ -269,7 +274,9 @@ class SaveDirectory:
         rest = [e for e, _ in self.records[start:]]
         if rest:
             agent.seed_with(rest)
-        return Restored(start, len(rest), [e for e, seed in self.records if seed])
+        seeds = [e for e, seed in self.records if seed]
+        self.records = []
+        return Restored(start, len(rest), seeds)
 
     def close(self) -> None:
         """Close the log (every record is already on disk)."""

@@ -31,7 +31,9 @@ import numpy as np
 import rclpy
 from rclpy.node import Node
 
+from rl_agent.agents.model_based import ModelBasedAgent
 from rl_agent.agents.persistence import SaveDirectory
+from rl_agent.realtime import RealTimeStats
 from rl_agent.registry import AGENTS, agent_options, check_agent, make_agent
 from rl_common import Agent, EnvDescription, Experience
 from rl_common.options import OptionSpec, describe, describe_shared
@@ -253,6 +255,7 @@ class AgentNode(Node):
         self.agent: Agent | None = None
         self.description: EnvDescription | None = None
         self.store: SaveDirectory | None = None
+        self._thread_stats: RealTimeStats | None = None  # at the last episode's end
         self._from_parameters = fixed is not None
         self._refused: EnvDescription | None = None  # a different description, kept
         self._pending_seeds: list[Experience] = []
@@ -380,6 +383,7 @@ class AgentNode(Node):
                 f"agent {self.agent_name!r} cannot act in {description.title!r}: {exc}"
             ) from None
         self.episode, self.episode_reward, self.actions = 1, 0.0, 0
+        self._thread_stats = None
         self._last_state_at = time.monotonic()  # a different description must wait
         self.get_logger().info(
             f"environment {description.title!r}: {description.num_actions} actions, "
@@ -442,9 +446,11 @@ class AgentNode(Node):
         if key in self._seen_seeds:
             return  # re-sent by the env (a restart, or a late subscriber)
         self._seen_seeds.add(key)
-        if self.store is not None:
+        learning = self.agent.learning
+        if self.store is not None and learning:  # the log holds what was learnt
             self.store.append(e, seed=True)
         self.agent.seed_with([e])
+        self._check_cap(learning)
 
     def _on_state(self, msg: RLStateReward) -> None:
         if self.agent is None or self.description is None:
@@ -477,6 +483,7 @@ class AgentNode(Node):
         experience = Experience(
             self._prev_state, self._prev_action, reward, state, terminal and not truncated
         )
+        learning = self.agent.learning
         if truncated:
             self.agent.truncate(reward, state)  # learnt, as in the runner; no action taken
             self._end_episode()
@@ -485,8 +492,9 @@ class AgentNode(Node):
             self._end_episode()
         else:
             self._act(state, self.agent.next_action(reward, state))
-        if self.store is not None:  # after the answer: the fsync is not in its latency
+        if self.store is not None and learning:  # after the answer: no fsync in its latency
             self.store.append(experience)
+        self._check_cap(learning)
 
     def _act(self, state: np.ndarray, action: int) -> None:
         """Publish ``action`` for ``state``, unless the steps budget is spent (then stop)."""
@@ -509,10 +517,36 @@ class AgentNode(Node):
                 f"{self.episode_reward:g}"
             )
 
+    def _report_threads(self) -> None:
+        """Log what a real-time agent's threads did since the last report."""
+        if not isinstance(self.agent, ModelBasedAgent) or self.agent.realtime_stats is None:
+            return
+        stats = self.agent.realtime_stats
+        last, self._thread_stats = self._thread_stats, stats
+        rollouts = stats.rollouts - (last.rollouts if last else 0)
+        seconds = stats.plan_seconds - (last.plan_seconds if last else 0.0)
+        updates = stats.updates - (last.updates if last else 0)
+        durations = stats.update_seconds[-updates:] if updates else ()
+        timing = (f" (mean {1e3 * sum(durations) / len(durations):.1f} ms, max "
+                  f"{1e3 * max(durations):.1f} ms)" if durations else "")
+        self.get_logger().info(
+            f"threads: {rollouts} rollouts ({rollouts / max(seconds, 1e-9):.0f} per search "
+            f"second), {updates} model updates{timing}"
+        )
+
+    def _check_cap(self, was_learning: bool) -> None:
+        """Log once that the agent stopped learning (its max_experiences reached)."""
+        if was_learning and self.agent is not None and not self.agent.learning:
+            self.get_logger().warning(
+                "learnt from max_experiences experiences: acting on this model from now on, "
+                "learning (and logging to save_path) no more"
+            )
+
     def _end_episode(self) -> None:
         self.get_logger().info(
             f"Episode {self.episode} reward: {self.episode_reward:g} ({self.actions} actions)"
         )
+        self._report_threads()
         self._info_pub.publish(
             experiment_info_to_msg(self.episode, self.episode_reward, self.actions)
         )
@@ -529,7 +563,7 @@ class AgentNode(Node):
         self._saved_at = time.monotonic()
         if self.store.save(self.agent):
             self.get_logger().info(
-                f"saved the agent after {len(self.store.records)} experiences to "
+                f"saved the agent after {self.store.count} experiences to "
                 f"{self.save_path!r}"
             )
 
