@@ -97,9 +97,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     reference = reference_reward()
     runs = {}
+    stems = [path.stem for path in args.csv]
     for path in args.csv:
+        # a run is named by its file's stem, or by its path where stems repeat
+        name = path.stem if stems.count(path.stem) == 1 else str(path)
+        if name in runs:
+            print(f"error: {str(path)!r} is given twice", file=sys.stderr)
+            return 2
         try:
-            runs[path.stem] = read_rewards(path)
+            runs[name] = read_rewards(path)
         except (OSError, ValueError) as exc:
             print(f"error: {exc}", file=sys.stderr)
             return 1

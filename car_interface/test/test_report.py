@@ -35,6 +35,19 @@ def test_report_reads_the_csv_and_writes_the_plot(tmp_path, capsys):
     assert "run: not learned" in out and "rewards -1500 -250" in out
 
 
+def test_report_names_runs_of_the_same_file_name_by_their_paths(tmp_path, capsys):
+    for seed in (1, 2):  # ./scripts/demo.sh --out DIR writes DIR/car_demo.csv
+        (tmp_path / f"seed{seed}").mkdir()
+        (tmp_path / f"seed{seed}" / "car_demo.csv").write_text(f"episode,reward\n1,-{seed}00\n")
+    paths = [str(tmp_path / f"seed{seed}" / "car_demo.csv") for seed in (1, 2)]
+    assert main(paths) == 0
+    out = capsys.readouterr().out
+    assert f"{paths[0]}: not learned" in out and f"{paths[1]}: not learned" in out
+    assert "rewards -100" in out and "rewards -200" in out
+    assert main([paths[0], paths[0]]) == 2
+    assert "is given twice" in capsys.readouterr().err
+
+
 def test_report_rejects_a_file_without_rewards(tmp_path):
     path = tmp_path / "empty.csv"
     path.write_text("episode,steps\n")
