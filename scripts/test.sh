@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Run the test suite: set up (skipped where done; Ray included, for the tests of
-# `experiment --backend ray`), then every package's tests with `colcon test` and the
-# workspace tests (tests/) with pytest. Exits non-zero on any failure.
+# `experiment --backend ray`), then every package's tests with `colcon test` (in the
+# background, their output shown when they end) beside the workspace tests (tests/) with
+# pytest. Exits non-zero on any failure.
 #
 # Usage: scripts/test.sh [--package NAME]... [PYTEST ARGUMENTS]
 #   --package NAME  only the tests of NAME: rl_common, rl_env, rl_agent, rl_experiment,
@@ -40,12 +41,24 @@ status=0
 start=${SECONDS}
 
 if [ ${#selected[@]} -eq 0 ] && [ $# -eq 0 ]; then
-  say "package tests: colcon test --return-code-on-test-failure"
+  # The two halves run side by side: the package tests are mostly one CPU-bound pytest
+  # (rl_agent's), the workspace tests mostly wait on node processes.
+  packages_log="${WS_ROOT}/log/package_tests.log"
+  mkdir -p "${WS_ROOT}/log"
+  say "package tests (colcon test) in the background, output in ${packages_log#"${WS_ROOT}"/}, shown when they end"
   rm -rf build/*/test_results build/*/pytest.xml
-  colcon test --return-code-on-test-failure --event-handlers console_direct+ status- || status=1
-  colcon test-result --all || true
+  # in its own process group, so that an interrupted run stops it whole
+  setsid --wait colcon test --return-code-on-test-failure --event-handlers console_direct+ status- \
+    --pytest-args --durations=15 >"${packages_log}" 2>&1 &
+  packages_pid=$!
+  trap 'kill -- "-${packages_pid}" 2>/dev/null' EXIT
   say "workspace tests: pytest tests/"
-  python -m pytest tests || status=1
+  python -m pytest tests --durations=15 || status=1
+  say "workspace tests done; waiting for the package tests"
+  wait "${packages_pid}" || status=1
+  trap - EXIT
+  cat "${packages_log}"
+  colcon test-result --all || true
 else
   for arg in "$@"; do  # a path given: pytest runs just that
     if [[ "${arg}" != -* && -e "${arg%%::*}" ]]; then selected=(path); break; fi
