@@ -47,15 +47,19 @@ def test_agent_and_env_run_episodes_and_stop():
 
 
 def test_texplore_agent_node_learns_over_ros():
-    # FrozenLake: short episodes (a hole, the goal or the 100-step limit end them)
-    with NodeProcess([ENV, *ros_args(gym_id="FrozenLake-v1", seed=1)]) as env:
-        env.wait_for("serving 'Gymnasium FrozenLake-v1'")
-        agent_args = ros_args(agent="texplore", seed=1, episodes=3, rollouts=100)
+    # the paper's car task with its agent (M5 trees, 2 past actions) in the real-time threads;
+    # a fixed rollout budget per action makes the run reproducible and quick
+    with NodeProcess([ENV, *ros_args(env="car2to5", seed=1)]) as env:
+        env.wait_for("serving 'Car Velocity 2 to 5 m/s")
+        agent_args = ros_args(agent="texplore", model="m5tree", history=2, planner="paralleluct",
+                              bins="12,120,4,10", rollouts=100, seed=1, episodes=4)
         with NodeProcess([AGENT, *agent_args]) as agent:
-            assert agent.wait(300) == 0, agent.output  # numba may compile first
+            assert agent.wait(600) == 0, agent.output  # numba may compile first
     rewards = episode_rewards(agent.output, r"Episode \d+ reward: (-?[\d.]+)")
-    assert len(rewards) == 3 and all(r in (0.0, 1.0) for r in rewards)
-    env.wait_for("episode 3 ended")
+    assert len(rewards) == 4, agent.output
+    # from thousands below the near-optimal controller's -223 to within 100 of it
+    assert rewards[0] < -600 and min(rewards[2:]) > -330, rewards
+    assert "threads: " in agent.output  # the real-time threads' report at each episode's end
 
 
 def test_late_agent_still_gets_description_and_state():
