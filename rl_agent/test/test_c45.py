@@ -310,6 +310,13 @@ def test_trees_compared_as_functions_whatever_their_shapes():
                        **{**kw, "count_cap": 10}) == Change.CONFIDENCE
     assert tree_change(leaf_tree({1.0: 12}, {1.0: 13}, feature=0, threshold=3.0),
                        leaf_tree({1.0: 25}), **{**kw, "count_cap": 10}) == Change.NONE
+    # with threshold, only whether a count reaches the cap (a forest's known flag): 2 and 3
+    # against 5 are all below 6; 6 against 5 is not
+    known = {**kw, "count_cap": 6, "threshold": True}
+    assert tree_change(leaf_tree({1.0: 2}, {1.0: 3}, feature=0, threshold=3.0), one,
+                       **known) == Change.NONE
+    assert tree_change(leaf_tree({1.0: 2}, {1.0: 6}, feature=0, threshold=3.0), one,
+                       **known) == Change.CONFIDENCE
 
 
 @pytest.mark.parametrize("seed", range(2))

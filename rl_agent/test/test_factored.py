@@ -226,8 +226,9 @@ def test_known_after_m_examples_in_every_tree_and_the_flip_is_an_outcome(n_trees
         changes.append(model.update([e]))
         known.append(model.query(e.state, 1).known)
     assert known == [False, False, True, True]
-    assert all(c & Change.OUTCOMES for c in changes[:3])  # counts on the way to m
-    assert not changes[3] & Change.OUTCOMES  # 3 -> 4: known either way
+    # the first example, and the flip to known at m; 1 -> 2 (unknown either way) and 3 -> 4
+    # (known either way) move no prediction and no known flag
+    assert [bool(c & Change.OUTCOMES) for c in changes] == [True, False, True, False]
 
 
 def test_known_grows_for_exactly_predicted_linear_outputs():

@@ -219,8 +219,8 @@ def test_one_tree_confidence_follows_small_leaf_counts():
     forest = Forest(c45, 3, n_trees=1, m=5, seed=15)
     X = np.array([[9.0, 0.0, 0.0]] * 3)
     forest.add_batch(X, np.ones(3))
-    # leaf count 3 -> 4: below m, the factored model's known flag may move
-    assert forest.add_batch(X[:1], np.ones(1)) == Change.ALL
+    # leaf count 3 -> 4: below m, the confidence moves, the factored model's known flag not
+    assert forest.add_batch(X[:1], np.ones(1)) == Change.CONFIDENCE
     assert forest.add_batch(X[:1], np.ones(1)) == Change.ALL  # 4 -> 5: known from here
     assert forest.add_batch(X[:1], np.ones(1)) == Change.CONFIDENCE  # 5 -> 6: below 2m
     forest.add_batch(np.repeat(X[:1], 10, axis=0), np.ones(10))

@@ -94,6 +94,7 @@ def tree_change(
     hi: np.ndarray,
     tol: float,
     count_cap: int,
+    threshold: bool = False,
 ) -> Change:
     """Return how the predictions of tree ``new`` may differ from those of ``old``.
 
@@ -108,14 +109,16 @@ def tree_change(
 
     Returns:
         ``Change.OUTCOMES`` if predictions may differ; else ``Change.CONFIDENCE`` if some
-        region's leaf counts, capped at ``count_cap`` (> 0), differ; else ``Change.NONE``.
+        region's leaf counts, capped at ``count_cap`` (> 0), differ (with ``threshold``:
+        if a count reaches ``count_cap`` in one tree and not in the other); else
+        ``Change.NONE``.
     """
     code = _tree_change(
         new.feature, new.threshold, new.equal, new.left, new.right, new.leaf, new.leaf_n,
         new.start, new.values, new.counts, new.coef,
         old.feature, old.threshold, old.equal, old.left, old.right, old.leaf, old.leaf_n,
         old.start, old.values, old.counts, old.coef,
-        linear, lo, hi, tol, count_cap,
+        linear, lo, hi, tol, count_cap, threshold,
     )
     return Change(code)
 
@@ -224,7 +227,7 @@ def _tree_change(
     a_counts, a_coef,
     b_feature, b_threshold, b_equal, b_left, b_right, b_leaf, b_leaf_n, b_start, b_values,
     b_counts, b_coef,
-    linear, box_lo, box_hi, tol, count_cap,
+    linear, box_lo, box_hi, tol, count_cap, threshold,
 ):  # pragma: no cover (compiled)
     """:func:`tree_change` over the arrays of both trees; return the change as an int."""
     d = box_lo.size
@@ -253,8 +256,12 @@ def _tree_change(
                                     b_start[jb], b_start[jb + 1], b_values, b_counts)
             if gap > tol:
                 return 1
-            if count_cap > 0 and min(a_leaf_n[ja], count_cap) != min(b_leaf_n[jb], count_cap):
-                counts_differ = True
+            if count_cap > 0:
+                n_a, n_b = a_leaf_n[ja], b_leaf_n[jb]
+                if threshold:
+                    counts_differ |= (n_a >= count_cap) != (n_b >= count_cap)
+                else:
+                    counts_differ |= min(n_a, count_cap) != min(n_b, count_cap)
             continue
         # Split on the test of ``a`` (or of ``b`` once ``a`` is at a leaf); when both
         # nodes hold the same test, both descend together.

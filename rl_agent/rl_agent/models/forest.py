@@ -173,10 +173,10 @@ class Forest:
         return self._change(changes, full, any(known))
 
     def _known_moved(self, t: int, change: Change) -> bool:
-        """Return True if tree ``t``'s leaf counts capped at m may differ where they last did.
+        """Return True if the inputs where tree ``t``'s leaf holds m examples may have moved.
 
-        Those counts decide the factored model's known flag (every tree's leaf holds at
-        least m examples); ``change`` is what the tree's training reported.
+        Those leaves decide the factored model's known flag (every tree's leaf holds at least m
+        examples); ``change`` is what the tree's training reported.
         """
         if not change:
             return False
@@ -184,7 +184,7 @@ class Forest:
         if ref is not None:
             everywhere = np.full(self.n_inputs, np.inf)
             counts = tree_change(tree, ref, linear=False, lo=-everywhere, hi=everywhere,
-                                 tol=np.inf, count_cap=self.m)  # the counts only
+                                 tol=np.inf, count_cap=self.m, threshold=True)  # known only
             if not counts:
                 return False
         self._known_refs[t] = tree
