@@ -1,6 +1,8 @@
 """The save directory: crash-safe experience log, snapshots, resume into a fresh agent."""
 
 import json
+import struct
+import zlib
 
 import numpy as np
 import pytest
@@ -47,8 +49,9 @@ def test_log_survives_reopening_and_keeps_order_and_kinds(tmp_path):
         store.append(e, seed=i < 3)
     store.close()
     again = SaveDirectory(tmp_path, "qlearner", OPTIONS, DESC)
-    assert [seed for _, seed in again.records] == [True] * 3 + [False] * 17
-    for (got, _), want in zip(again.records, exps, strict=True):
+    assert [r.seed for r in again.records] == [True] * 3 + [False] * 17
+    assert all(r.history == () for r in again.records)
+    for (got, _, _), want in zip(again.records, exps, strict=True):
         assert got.state.tolist() == want.state.tolist() and got.action == want.action
         assert got.reward == want.reward and got.terminal == want.terminal
         assert got.next_state.tolist() == want.next_state.tolist()
@@ -164,3 +167,48 @@ def test_an_agent_without_learned_state_has_only_the_log(tmp_path):
     store.append(experiences(1)[0])
     assert not store.save(agent) and store.snapshots() == []
     assert json.loads((tmp_path / "run.json").read_text())["agent"] == "random"
+
+
+def test_the_log_keeps_histories_and_the_resume_learns_with_them(tmp_path):
+    # texplore with 2 past actions in the model's inputs: a resume that dropped them would
+    # train another model (the saved agents' histories would differ)
+    desc = EnvDescription(3, np.zeros(1), np.full(1, 4.0), 1.0, 2.0, True, False, "line")
+    options = {"history": 2, "rollouts": 5, "seed": 4}
+    agent = make_agent("texplore", desc, **options)
+    store = SaveDirectory(tmp_path / "run", "texplore", options, desc, history=2)
+    state = np.zeros(1)
+    action = agent.first_action(state)
+    rng = np.random.default_rng(0)
+    for _ in range(12):  # as the agent node logs each step
+        nxt = np.clip(state + rng.integers(-1, 2, 1), 0, 4).astype(float)
+        experience, history = Experience(state, action, -1.0, nxt, False), agent.pending_history
+        action = agent.next_action(-1.0, nxt)
+        store.append(experience, history=history)
+        state = nxt
+    store.close()
+    again = SaveDirectory(tmp_path / "run", "texplore", options, desc, history=2)
+    assert [r.history for r in again.records] == [h for _, h in agent._log]  # noqa: SLF001
+    assert max(len(r.history) for r in again.records) == 2
+    fresh = make_agent("texplore", desc, **options)
+    again.restore(fresh)
+    want = q_values(agent, tmp_path, "a.npz")
+    got = q_values(fresh, tmp_path, "b.npz")
+    assert np.array_equal(want["histories"], got["histories"])
+    assert np.array_equal(want["states"], got["states"])
+    with pytest.raises(ValueError, match="1 features and a history of 2 actions; this agent "
+                                         "needs 1 and 0"):
+        SaveDirectory(tmp_path / "run", "texplore", options, desc)  # k = 0: another log
+    agent.close()
+    fresh.close()
+
+
+def test_a_log_of_the_first_format_is_read_and_a_foreign_file_refused(tmp_path):
+    e = experiences(1)[0]
+    body = struct.pack("<Bid2d2d", 0, e.action, e.reward, *e.state, *e.next_state)
+    (tmp_path / "experiences.log").write_bytes(
+        struct.pack("<8sI", b"TXPLOG01", 2) + body + struct.pack("<I", zlib.crc32(body)))
+    (record,) = SaveDirectory(tmp_path, "qlearner", OPTIONS, DESC).records
+    assert record.experience.state.tolist() == e.state.tolist() and record.history == ()
+    (tmp_path / "experiences.log").write_bytes(b"not a log of experiences")
+    with pytest.raises(ValueError, match="is not an experience log"):
+        SaveDirectory(tmp_path, "qlearner", OPTIONS, DESC)

@@ -176,6 +176,16 @@ class Agent(ABC):
         """Learn from experiences given before the first episode (ignored by default)."""
         return None
 
+    def replay(
+        self, experiences: Sequence[Experience], histories: Sequence[Sequence[int]]
+    ) -> None:
+        """Learn again from experiences logged as they happened (a resume after a crash).
+
+        ``histories[i]`` is the past actions before ``experiences[i]``, oldest first (empty
+        for an agent without a history). By default :meth:`seed_with` of the experiences.
+        """
+        self.seed_with(experiences)
+
     @property
     def learning(self) -> bool:
         """True while the next experience will be learnt from.

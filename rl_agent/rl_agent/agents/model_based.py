@@ -399,6 +399,11 @@ class ModelBasedAgent(Agent):
         return None if self._realtime is None else self._realtime.stats
 
     @property
+    def pending_history(self) -> tuple[int, ...]:
+        """The history of the experience the next step completes (actions before the last)."""
+        return self._prev_history
+
+    @property
     def learning(self) -> bool:
         """False once ``max_experiences`` experiences were learnt from."""
         cap = self.options["max_experiences"]
@@ -408,6 +413,15 @@ class ModelBasedAgent(Agent):
         """Train the model on the environment's seed experiences and re-plan."""
         if experiences:
             self._train(list(experiences), [()] * len(experiences))
+
+    def replay(
+        self, experiences: Sequence[Experience], histories: Sequence[Sequence[int]]
+    ) -> None:
+        """Train the model on logged experiences, each with the history before it."""
+        if experiences:
+            k = self.history_length
+            self._train(list(experiences),
+                        [tuple(int(a) for a in h)[-k:] if k else () for h in histories])
 
     def save(self, path: str | Path) -> None:
         """Write every experience the model was trained on, and the options, to ``path``.

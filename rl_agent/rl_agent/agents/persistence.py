@@ -5,7 +5,8 @@ The directory holds three kinds of file:
 - ``run.json``: the agent's name, options (its seed included) and the environment's
   description, written once. Reopening the directory with anything else is refused.
 - ``experiences.log``: every experience the agent learned from (the environment's seeds
-  and each step), appended as it happens and flushed and fsync'd per record, so that a
+  and each step, with the past actions before it for an agent with a history of k
+  actions), appended as it happens and flushed and fsync'd per record, so that a
   ``kill -9`` loses at most the record being written. A record that is cut short or fails
   its CRC-32 (the crash's) is dropped when the log is opened.
 - ``agent-K.npz``: the learned state (:meth:`rl_common.Agent.save`) after the first K
@@ -13,11 +14,13 @@ The directory holds three kinds of file:
 
 :meth:`SaveDirectory.restore` rebuilds a fresh agent of the same options: it loads the
 newest snapshot, if the agent can save and load, and replays the records after it with
-:meth:`rl_common.Agent.seed_with`; without a snapshot it replays the whole log.
+:meth:`rl_common.Agent.replay`; without a snapshot it replays the whole log.
 
 Record layout (little endian): flags ``u1`` (bit 0 terminal, bit 1 seed), action ``i4``,
-reward ``f8``, state ``f8 x n``, next state ``f8 x n``, then ``u4`` CRC-32 of the bytes
-before it; the file starts with the 8-byte magic ``TXPLOG01`` and ``u4`` n.
+reward ``f8``, state ``f8 x n``, next state ``f8 x n``, history ``i4 x k`` (oldest first,
+-1 where it is shorter), then ``u4`` CRC-32 of the bytes before it; the file starts with
+the 8-byte magic ``TXPLOG02``, ``u4`` n and ``u4`` k. A ``TXPLOG01`` log (8-byte magic and
+n, records without a history) is read as one of k = 0.
 """
 
 from __future__ import annotations
@@ -27,7 +30,7 @@ import os
 import re
 import struct
 import zlib
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any, NamedTuple
 
@@ -37,8 +40,9 @@ from rl_common import Agent, EnvDescription, Experience
 
 #: The ``format`` and ``version`` of ``run.json``.
 FORMAT, VERSION = "texplore-save-directory", 1
-MAGIC = b"TXPLOG01"
-_HEAD = struct.Struct("<8sI")
+MAGIC, MAGIC_V1 = b"TXPLOG02", b"TXPLOG01"
+_HEAD = struct.Struct("<8sII")
+_HEAD_V1 = struct.Struct("<8sI")
 _FIXED = struct.Struct("<Bid")
 _CRC = struct.Struct("<I")
 TERMINAL, SEED = 1, 2
@@ -98,6 +102,20 @@ def _write_atomically(path: Path, data: bytes) -> None:
     _fsync_dir(path.parent)
 
 
+class Record(NamedTuple):
+    """One experience of the log.
+
+    Attributes:
+        experience: the experience.
+        seed: True for the environment's seed experiences.
+        history: the past actions before it, oldest first (at most k).
+    """
+
+    experience: Experience
+    seed: bool
+    history: tuple[int, ...]
+
+
 class Restored(NamedTuple):
     """What :meth:`SaveDirectory.restore` gave the agent.
 
@@ -121,10 +139,11 @@ class SaveDirectory:
         name: the agent's registry name.
         options: the agent's options, its seed included (JSON-ready scalars).
         description: the environment the agent acts in.
+        history: past actions the agent learns each experience with (k; 0: none).
 
     Raises:
         ValueError: if the directory belongs to another run (the message lists what
-            differs), or its files are not such files.
+            differs), or its files are not such files (or a log of another k).
         OSError: if the directory cannot be created or written.
     """
 
@@ -134,8 +153,10 @@ class SaveDirectory:
         name: str,
         options: Mapping[str, Any],
         description: EnvDescription,
+        history: int = 0,
     ) -> None:
         self.path = Path(path)
+        self.history = int(history)
         self.path.mkdir(parents=True, exist_ok=True)
         self.num_features = description.num_states
         self.num_actions = description.num_actions
@@ -156,42 +177,50 @@ class SaveDirectory:
                 )
         else:
             _write_atomically(meta, json.dumps(run, indent=1).encode())
-        self._record = struct.Struct(f"<Bid{self.num_features}d{self.num_features}d")
-        #: the log's records ``(experience, is_seed)`` when it was opened, until
+        n, k = self.num_features, self.history
+        self._record = struct.Struct(f"<Bid{n}d{n}d{k}i")
+        #: the log's records (:class:`Record`) when it was opened, until
         #: :meth:`restore` replays and releases them (appended records are not kept).
         self.records = self._read_log()
         #: records in the log (opened with, plus appended).
         self.count = len(self.records)
         self._log = open(self.path / "experiences.log", "ab")  # noqa: SIM115 (kept open)
         if self._log.tell() == 0:
-            self._write(_HEAD.pack(MAGIC, self.num_features))
+            self._write(_HEAD.pack(MAGIC, self.num_features, self.history))
 
-    def _read_log(self) -> list[tuple[Experience, bool]]:
-        """Return the log's valid records ``(experience, is_seed)``; cut a torn tail off."""
+    def _read_log(self) -> list[Record]:
+        """Return the log's valid records; cut a torn tail off."""
         log = self.path / "experiences.log"
         if not log.exists():
             return []
         data = log.read_bytes()
-        if len(data) < _HEAD.size:
+        n, k = self.num_features, self.history
+        if data[:8] == MAGIC_V1 and len(data) >= _HEAD_V1.size and k == 0:
+            head, (_, features), history = _HEAD_V1.size, _HEAD_V1.unpack_from(data), 0
+        elif len(data) >= _HEAD.size and data[:8] == MAGIC:
+            head, (_, features, history) = _HEAD.size, _HEAD.unpack_from(data)
+        elif len(data) < _HEAD.size and MAGIC.startswith(data[:8]):
             log.write_bytes(b"")  # crashed while writing the header
             return []
-        magic, features = _HEAD.unpack_from(data)
-        if magic != MAGIC or features != self.num_features:
+        else:
+            raise ValueError(f"{str(log)!r} is not an experience log")
+        if features != n or history != k:
             raise ValueError(
-                f"{str(log)!r} is not an experience log of {self.num_features} features"
+                f"{str(log)!r} is a log of {features} features and a history of {history} "
+                f"actions; this agent needs {n} and {k}"
             )
         size = self._record.size + _CRC.size
-        records, offset, n = [], _HEAD.size, self.num_features
+        records, offset = [], head
         while offset + size <= len(data):
             body = data[offset : offset + self._record.size]
             (crc,) = _CRC.unpack_from(data, offset + self._record.size)
             if zlib.crc32(body) != crc:
                 break
             flags, action, reward, *values = self._record.unpack(body)
-            experience = Experience(
-                np.array(values[:n]), action, reward, np.array(values[n:]), bool(flags & TERMINAL)
-            )
-            records.append((experience, bool(flags & SEED)))
+            experience = Experience(np.array(values[:n]), action, reward,
+                                    np.array(values[n : 2 * n]), bool(flags & TERMINAL))
+            past = tuple(a for a in values[2 * n :] if a >= 0)
+            records.append(Record(experience, bool(flags & SEED), past))
             offset += size
         if offset != len(data):
             with open(log, "r+b") as handle:
@@ -204,19 +233,27 @@ class SaveDirectory:
         self._log.flush()
         os.fsync(self._log.fileno())
 
-    def append(self, experience: Experience, seed: bool = False) -> None:
+    def append(
+        self, experience: Experience, seed: bool = False, history: Sequence[int] = ()
+    ) -> None:
         """Append ``experience`` (a seed, if ``seed``) to the log, on disk when this returns.
 
+        ``history`` is the past actions before it, oldest first (the last k are kept).
+
         Raises:
-            ValueError: if its sizes or action do not fit the environment.
+            ValueError: if its sizes or actions do not fit the environment.
         """
         e = experience
+        past = [int(a) for a in history][-self.history :] if self.history else []
+        if any(not 0 <= a < self.num_actions for a in past):
+            raise ValueError(f"a history action is out of range [0, {self.num_actions})")
         if e.state.size != self.num_features or e.next_state.size != self.num_features:
             raise ValueError(f"an experience needs {self.num_features} features per state")
         if not 0 <= e.action < self.num_actions:
             raise ValueError(f"action {e.action} is out of range [0, {self.num_actions})")
         flags = (TERMINAL if e.terminal else 0) | (SEED if seed else 0)
-        body = self._record.pack(flags, e.action, e.reward, *e.state, *e.next_state)
+        padded = past + [-1] * (self.history - len(past))
+        body = self._record.pack(flags, e.action, e.reward, *e.state, *e.next_state, *padded)
         self._write(body + _CRC.pack(zlib.crc32(body)))
         self.count += 1
 
@@ -271,10 +308,10 @@ class SaveDirectory:
                 break
             start = covered
             break
-        rest = [e for e, _ in self.records[start:]]
+        rest = self.records[start:]
         if rest:
-            agent.seed_with(rest)
-        seeds = [e for e, seed in self.records if seed]
+            agent.replay([r.experience for r in rest], [r.history for r in rest])
+        seeds = [r.experience for r in self.records if r.seed]
         self.records = []
         return Restored(start, len(rest), seeds)
 

@@ -400,7 +400,8 @@ class AgentNode(Node):
     def _resume(self, description: EnvDescription) -> None:
         """Open save_path and bring the new agent to where its log ends."""
         options = {**self.options, "seed": self.seed}
-        self.store = SaveDirectory(self.save_path, self.agent_name, options, description)
+        k = self.agent.history_length if isinstance(self.agent, ModelBasedAgent) else 0
+        self.store = SaveDirectory(self.save_path, self.agent_name, options, description, k)
         restored = self.store.restore(self.agent)
         self._seen_seeds = {_seed_key(e) for e in restored.seeds}
         self._saved_at = time.monotonic()
@@ -484,6 +485,8 @@ class AgentNode(Node):
             self._prev_state, self._prev_action, reward, state, terminal and not truncated
         )
         learning = self.agent.learning
+        history = (self.agent.pending_history if isinstance(self.agent, ModelBasedAgent)
+                   else ())
         if truncated:
             self.agent.truncate(reward, state)  # learnt, as in the runner; no action taken
             self._end_episode()
@@ -493,7 +496,7 @@ class AgentNode(Node):
         else:
             self._act(state, self.agent.next_action(reward, state))
         if self.store is not None and learning:  # after the answer: no fsync in its latency
-            self.store.append(experience)
+            self.store.append(experience, history=history)
         self._check_cap(learning)
 
     def _act(self, state: np.ndarray, action: int) -> None:
