@@ -5,6 +5,7 @@ import math
 import os
 import re
 import signal
+import struct
 import subprocess
 import sys
 import time
@@ -183,8 +184,8 @@ def test_kill_9_then_a_restart_resumes_from_the_log(tmp_path):
             agent.wait_for(EPISODE, count=3, timeout=60)
             agent.proc.kill()
             agent.wait(10)
-        # whole records in the log (header 12 bytes; a taxi record 81): a torn one is dropped
-        logged = ((save / "experiences.log").stat().st_size - 12) // 81
+        # whole records in the log (header 16 bytes; a taxi record 81): a torn one is dropped
+        logged = ((save / "experiences.log").stat().st_size - 16) // 81
         with NodeProcess([AGENT, *ros_args(**params)]) as again:
             line = again.wait_for(r"resumed from .*: snapshot of \d+ experiences, \d+ "
                                   r"replayed from the log", timeout=60)[0]
@@ -198,6 +199,28 @@ def test_kill_9_then_a_restart_resumes_from_the_log(tmp_path):
             assert other.wait(60) == 2
         assert "holds another run (options.alpha: 0.3 -> 0.5)" in other.output, other.output
 
+
+
+def test_the_log_of_an_agent_with_a_history_holds_the_histories(tmp_path):
+    save = tmp_path / "save"
+    params = dict(agent="modelbased", history=2, rollouts=5, seed=4, max_steps=20,
+                  save_path=str(save))
+    with NodeProcess([ENV, *ros_args(env="taxi", seed=4, max_steps=20)]) as env:
+        env.wait_for("serving 'Taxi'")
+        with NodeProcess([AGENT, *ros_args(**params)]) as agent:
+            agent.wait_for(EPISODE, count=2, timeout=120)
+            agent.proc.send_signal(signal.SIGINT)
+            assert agent.wait(30) == 0, agent.output
+    data = (save / "experiences.log").read_bytes()
+    assert struct.unpack_from("<8sII", data) == (b"TXPLOG02", 4, 2)  # 4 features, k = 2
+    size = 1 + 4 + 8 + 2 * 4 * 8 + 2 * 4 + 4
+    histories = [struct.unpack_from("<2i", data, 16 + i * size + size - 12)
+                 for i in range((len(data) - 16) // size)]
+    assert len(histories) >= 40
+    # each episode starts with an empty history (padded with -1), then one action, then
+    # the last two
+    assert histories[0] == (-1, -1) and all(0 <= a < 6 for a in histories[5])
+    assert any(h[0] >= 0 and h[1] == -1 for h in histories)
 
 
 def test_results_over_ros_equal_the_runners():
