@@ -208,7 +208,7 @@ def test_the_log_of_an_agent_with_a_history_holds_the_histories(tmp_path):
     with NodeProcess([ENV, *ros_args(env="taxi", seed=4, max_steps=20)]) as env:
         env.wait_for("serving 'Taxi'")
         with NodeProcess([AGENT, *ros_args(**params)]) as agent:
-            agent.wait_for(EPISODE, count=2, timeout=120)
+            agent.wait_for(EPISODE, count=2, timeout=600)  # numba may compile first
             agent.proc.send_signal(signal.SIGINT)
             assert agent.wait(30) == 0, agent.output
     data = (save / "experiences.log").read_bytes()
