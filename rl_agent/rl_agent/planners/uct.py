@@ -40,6 +40,7 @@ once full at its cap, drops the predictions of the least recently used half of t
 
 from __future__ import annotations
 
+import functools
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -52,6 +53,7 @@ from rl_agent.models.factored import FactoredModel
 from rl_agent.models.model import Model, unknown_prediction
 from rl_agent.models.packed import PackedModel, query_packed
 from rl_agent.planners.base import Discretizer, Planner
+from rl_common import EnvDescription
 from rl_common.seeding import SeedLike, make_rng
 
 #: Visit cap per node (times the number of actions) and per action after a model change.
@@ -178,8 +180,16 @@ class SearchStats:
     generation: int
 
 
-#: Stands in for the packed model when the model is asked from Python (same compiled types).
-_EMPTY_PACK = PackedModel(np.zeros(1, dtype=np.int64), np.zeros(1))
+@functools.cache
+def _stand_in_pack() -> PackedModel:
+    """Return the pack that stands in when the model is asked from Python (unused then).
+
+    It is an untrained model's real pack, so that the compiled search sees one type of
+    packed model whatever it plans on (a second type compiled every compiled function of
+    the search a second time: once more for an untrained model, at an agent's first state).
+    """
+    description = EnvDescription(1, [0.0], [1.0], 0.0, 1.0, True, False, "stand-in")
+    return FactoredModel(description, n_trees=1).packed
 
 
 @numba.njit(nogil=True, cache=True)
@@ -946,11 +956,11 @@ class UCT(Planner):
     def _run(self, root_x: np.ndarray, root_h: np.ndarray, target: int) -> None:
         if self._snapshot_mode:
             use_packed = self._snapshot is not None
-            packed = self._snapshot if use_packed else _EMPTY_PACK
+            packed = self._snapshot if use_packed else _stand_in_pack()
         else:
             model = self.model
             use_packed = isinstance(model, FactoredModel) and model.reward_forest.n_examples > 0
-            packed = model.packed if use_packed else _EMPTY_PACK
+            packed = model.packed if use_packed else _stand_in_pack()
         c = self._counters[0]
         while True:
             status = _search(packed, use_packed, self._cfg, self._values, self._preds,
