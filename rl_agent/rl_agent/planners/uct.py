@@ -185,8 +185,8 @@ def _stand_in_pack() -> PackedModel:
     """Return the pack that stands in when the model is asked from Python (unused then).
 
     It is an untrained model's real pack, so that the compiled search sees one type of
-    packed model whatever it plans on (a second type compiled every compiled function of
-    the search a second time: once more for an untrained model, at an agent's first state).
+    packed model whatever it plans on (with a stand-in of another type, every compiled
+    function of the search was compiled twice, the second time at an agent's first state).
     """
     description = EnvDescription(1, [0.0], [1.0], 0.0, 1.0, True, False, "stand-in")
     return FactoredModel(description, n_trees=1).packed

@@ -12,9 +12,9 @@ The paper's RTMBA architecture (section 3.1). Three threads share lock-guarded s
   result for the planner by reference swap: a :class:`FactoredModel` publishes its packed
   forests (a :class:`~rl_agent.models.packed.PackedModel` plus its generation, read-only
   arrays: a later update packs new arrays, reusing the pieces of unchanged trees, and
-  never writes into a published one), so the planner never
-  waits on training and never sees a half-built model; any other
-  model is updated under the model lock, which the planner holds while it asks that model.
+  never writes into a published one), so the planner never waits on training and never
+  sees a half-built model; any other model is updated under the model lock, which the
+  planner holds while it asks that model.
 - planning: runs UCT rollouts from the latest root against the latest published model,
   one chunk at a time; it alone touches the search tables (the acting thread reads the
   root's values under the search lock, between chunks; at a deadline it takes the greedy
