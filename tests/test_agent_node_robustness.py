@@ -193,7 +193,9 @@ def test_kill_9_then_a_restart_resumes_from_the_log(tmp_path):
             again.proc.send_signal(signal.SIGINT)
             assert again.wait(30) == 0
         snapshot, replayed = map(int, re.findall(r"(\d+) (?:experiences|replayed)", line))
-        assert snapshot > 0 and snapshot + replayed == logged >= 30 * 3
+        # the kill may come between episode 3's last log line and its last record: at most
+        # that step is lost (found in a fresh-clone run: 89 records)
+        assert snapshot > 0 and snapshot + replayed == logged >= 30 * 3 - 1
         # the same directory with other options is refused, with what differs
         with NodeProcess([AGENT, *ros_args(**{**params, "alpha": 0.5})]) as other:
             assert other.wait(60) == 2
