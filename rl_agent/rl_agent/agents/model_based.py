@@ -411,8 +411,7 @@ class ModelBasedAgent(Agent):
 
     def seed_with(self, experiences: Sequence[Experience]) -> None:
         """Train the model on the environment's seed experiences and re-plan."""
-        if experiences:
-            self._train(list(experiences), [()] * len(experiences))
+        self.replay(experiences, [()] * len(experiences))
 
     def replay(
         self, experiences: Sequence[Experience], histories: Sequence[Sequence[int]]

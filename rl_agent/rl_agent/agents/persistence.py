@@ -43,7 +43,6 @@ FORMAT, VERSION = "texplore-save-directory", 1
 MAGIC, MAGIC_V1 = b"TXPLOG02", b"TXPLOG01"
 _HEAD = struct.Struct("<8sII")
 _HEAD_V1 = struct.Struct("<8sI")
-_FIXED = struct.Struct("<Bid")
 _CRC = struct.Struct("<I")
 TERMINAL, SEED = 1, 2
 _SNAPSHOT = re.compile(r"agent-(\d+)\.npz")

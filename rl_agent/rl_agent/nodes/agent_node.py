@@ -522,9 +522,9 @@ class AgentNode(Node):
 
     def _report_threads(self) -> None:
         """Log what a real-time agent's threads did since the last report."""
-        if not isinstance(self.agent, ModelBasedAgent) or self.agent.realtime_stats is None:
+        stats = self.agent.realtime_stats if isinstance(self.agent, ModelBasedAgent) else None
+        if stats is None:
             return
-        stats = self.agent.realtime_stats
         last, self._thread_stats = self._thread_stats, stats
         rollouts = stats.rollouts - (last.rollouts if last else 0)
         seconds = stats.plan_seconds - (last.plan_seconds if last else 0.0)
