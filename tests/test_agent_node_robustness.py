@@ -203,10 +203,10 @@ def test_kill_9_then_a_restart_resumes_from_the_log(tmp_path):
 
 
 
-def test_the_log_of_an_agent_with_a_history_holds_the_histories(tmp_path):
+def test_the_log_of_an_agent_with_a_history_holds_the_histories_up_to_the_cap(tmp_path):
     save = tmp_path / "save"
     params = dict(agent="modelbased", history=2, rollouts=5, seed=4, max_steps=20,
-                  save_path=str(save))
+                  save_path=str(save), max_experiences=30)
     with NodeProcess([ENV, *ros_args(env="taxi", seed=4, max_steps=20)]) as env:
         env.wait_for("serving 'Taxi'")
         with NodeProcess([AGENT, *ros_args(**params)]) as agent:
@@ -218,7 +218,10 @@ def test_the_log_of_an_agent_with_a_history_holds_the_histories(tmp_path):
     size = 1 + 4 + 8 + 2 * 4 * 8 + 2 * 4 + 4
     histories = [struct.unpack_from("<2i", data, 16 + i * size + size - 12)
                  for i in range((len(data) - 16) // size)]
-    assert len(histories) >= 40
+    # 2 episodes of 20 steps, Taxi has no seeds: the first 30 experiences were learnt,
+    # and logged, the rest neither
+    assert len(histories) == 30
+    assert agent.output.count("learnt from max_experiences experiences") == 1, agent.output
     # each episode starts with an empty history (padded with -1), then one action, then
     # the last two
     assert histories[0] == (-1, -1) and all(0 <= a < 6 for a in histories[5])

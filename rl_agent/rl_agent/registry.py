@@ -3,7 +3,8 @@
 An agent's options are the keyword-only arguments of its class (``seed`` included; a
 trailing underscore is dropped, so ``lambda_`` is option ``lambda``). A name may preset
 some of them, as the release's named agents do (``texplore`` is the model-based agent with
-five C4.5 trees averaged and UCT); the user's options override the preset::
+five C4.5 trees averaged and real-time parallel UCT); the user's options override the
+preset::
 
     agent = make_agent("texplore", description, seed=2, nmodels=3)
 
@@ -62,11 +63,11 @@ AGENTS: dict[str, AgentSpec] = {
         discretized=True,
         file_option="filename",
     ),
-    "modelbased": AgentSpec(ModelBasedAgent, "one C4.5 tree, greedy, UCT"),
+    "modelbased": AgentSpec(ModelBasedAgent, "one C4.5 tree, greedy, real-time parallel UCT"),
     "texplore": AgentSpec(
         ModelBasedAgent,
-        "TEXPLORE: 5 C4.5 trees averaged, relative transitions, UCT",
-        {"model": "c45tree", "nmodels": 5, "combo": "average", "planner": "uct"},
+        "TEXPLORE: 5 C4.5 trees averaged, relative transitions, real-time parallel UCT",
+        {"model": "c45tree", "nmodels": 5, "combo": "average", "planner": "paralleluct"},
     ),
     "rmax": AgentSpec(
         ModelBasedAgent,

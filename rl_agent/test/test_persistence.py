@@ -169,23 +169,28 @@ def test_an_agent_without_learned_state_has_only_the_log(tmp_path):
     assert json.loads((tmp_path / "run.json").read_text())["agent"] == "random"
 
 
+def run_and_log(agent, store: SaveDirectory, steps: int) -> None:
+    """Act ``steps`` steps on a 1-D line and log what the agent learnt, as the node does."""
+    state = np.zeros(1)
+    agent.first_action(state)
+    rng = np.random.default_rng(0)
+    for _ in range(steps):
+        nxt = np.clip(state + rng.integers(-1, 2, 1), 0, 4).astype(float)
+        learnt = agent.learnt_count
+        agent.next_action(-1.0, nxt)
+        for experience, history in agent.learnt_since(learnt):
+            store.append(experience, history=history)
+        state = nxt
+    store.close()
+
+
 def test_the_log_keeps_histories_and_the_resume_learns_with_them(tmp_path):
     # texplore with 2 past actions in the model's inputs: a resume that dropped them would
     # train another model (the saved agents' histories would differ)
     desc = EnvDescription(3, np.zeros(1), np.full(1, 4.0), 1.0, 2.0, True, False, "line")
     options = {"history": 2, "rollouts": 5, "seed": 4}
     agent = make_agent("texplore", desc, **options)
-    store = SaveDirectory(tmp_path / "run", "texplore", options, desc, history=2)
-    state = np.zeros(1)
-    action = agent.first_action(state)
-    rng = np.random.default_rng(0)
-    for _ in range(12):  # as the agent node logs each step
-        nxt = np.clip(state + rng.integers(-1, 2, 1), 0, 4).astype(float)
-        experience, history = Experience(state, action, -1.0, nxt, False), agent.pending_history
-        action = agent.next_action(-1.0, nxt)
-        store.append(experience, history=history)
-        state = nxt
-    store.close()
+    run_and_log(agent, SaveDirectory(tmp_path / "run", "texplore", options, desc, history=2), 12)
     again = SaveDirectory(tmp_path / "run", "texplore", options, desc, history=2)
     assert [r.history for r in again.records] == [h for _, h in agent._log]  # noqa: SLF001
     assert max(len(r.history) for r in again.records) == 2
@@ -200,6 +205,24 @@ def test_the_log_keeps_histories_and_the_resume_learns_with_them(tmp_path):
         SaveDirectory(tmp_path / "run", "texplore", options, desc)  # k = 0: another log
     agent.close()
     fresh.close()
+
+
+def test_a_resume_with_a_known_delay_learns_the_actions_that_took_effect(tmp_path):
+    # MBS relabels each experience with the action sent `delay` steps before and learns
+    # nothing in an episode's first `delay` steps: the log keeps what was learnt, so the
+    # resumed model is trained on the same experiences (not on the actions as sent)
+    desc = EnvDescription(3, np.zeros(1), np.full(1, 4.0), 1.0, 2.0, True, False, "line")
+    options = {"planner": "mbs", "model": "tabular", "history": 2, "seed": 4}
+    agent = make_agent("modelbased", desc, **options)
+    run_and_log(agent, SaveDirectory(tmp_path / "run", "modelbased", options, desc), 12)
+    again = SaveDirectory(tmp_path / "run", "modelbased", options, desc)
+    assert len(again.records) == 10  # 12 steps, the first 2 taught nothing
+    fresh = make_agent("modelbased", desc, **options)
+    again.restore(fresh)
+    want = q_values(agent, tmp_path, "a.npz")
+    got = q_values(fresh, tmp_path, "b.npz")
+    for key in ("states", "actions", "next_states"):
+        assert np.array_equal(want[key], got[key])
 
 
 def test_a_log_of_the_first_format_is_read_and_a_foreign_file_refused(tmp_path):

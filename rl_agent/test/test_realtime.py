@@ -1,5 +1,7 @@
 """The real-time architecture: threads' lifecycle, errors, deadlines, model swaps, seeding."""
 
+import os
+import sys
 import threading
 import time
 
@@ -59,6 +61,23 @@ def test_no_thread_outlives_its_agent_over_100_cycles():
         agent.close()
         agent.close()  # idempotent
     assert threading.active_count() == before
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="per-thread niceness")
+def test_the_planning_thread_alone_yields_its_priority_in_the_wall_clock_modes():
+    process = os.getpriority(os.PRIO_PROCESS, 0)
+    with chain_agent(rollouts=0, nice=5) as agent:
+        learner, planner = (w._thread.native_id for w in agent._realtime._workers)  # noqa: SLF001
+        deadline = time.monotonic() + 10
+        while os.getpriority(os.PRIO_PROCESS, planner) == process and time.monotonic() < deadline:
+            time.sleep(0.01)  # the thread sets its priority as it starts
+        assert os.getpriority(os.PRIO_PROCESS, planner) == min(19, process + 5)
+        assert os.getpriority(os.PRIO_PROCESS, learner) == process
+        assert os.getpriority(os.PRIO_PROCESS, 0) == process
+    with chain_agent(nice=5) as agent:  # rollouts=N: no deadline to protect
+        assert agent._realtime.nice == 0  # noqa: SLF001
+    with pytest.raises(ValueError, match="nice must be in"):
+        chain_agent(nice=20)
 
 
 def test_paralleluct_learns_the_chain():

@@ -1,6 +1,7 @@
 """Benchmark: TEXPLORE's planner speed, model-update cost and memory (texplore defaults).
 
-For each domain, texplore (five C4.5 trees averaged, UCT; the car tasks on the release's
+For each domain, texplore (five C4.5 trees averaged, with the sequential ``uct`` planner
+so that each update and search can be timed on its own; the car tasks on the release's
 planning grid, as the experiment runner builds it) runs ``--warmup-steps`` steps in
 the experiment runner's loop with a fixed rollout budget, timing every model update:
 - train: ``model.update`` (the forests learn the experience);
@@ -12,8 +13,8 @@ fixed model, it times ``--rollouts`` rollouts from the current state with the pr
 clock and prints rollouts and rollout steps per planner CPU-second, the mean rollout
 depth, the nodes, model queries per rollout step and the prediction cache's hit rate.
 
-With ``--rss-steps N`` every domain also runs N steps of texplore with the real-time
-budget (0.1 s of planning per action, the release's 10 Hz) in a fresh process, printing
+With ``--rss-steps N`` every domain also runs N steps of texplore with its defaults (the
+real-time ``paralleluct``, 10 actions per second, as the release) in a fresh process, printing
 the node count and RSS every 250 steps and the process's peak RSS; ``--mcar-episodes E``
 runs Mountain Car with the defaults for E episodes the same way. Prints figures only;
 asserts nothing.
@@ -122,8 +123,8 @@ def fmt_ms(values: list[float]) -> str:
 
 def speed(name: str, args: argparse.Namespace) -> dict:
     """Warm texplore up on ``name``, then time fixed rollouts at the fixed model."""
-    env, agent = build(resolve("texplore", name, {"rollouts": args.warmup_rollouts}),
-                       args.seed)
+    options = {"rollouts": args.warmup_rollouts, "planner": "uct"}
+    env, agent = build(resolve("texplore", name, options), args.seed)
     agent.seed_with(env.seed_experiences())
     timer = UpdateTimer(agent, args.probes, args.seed)
     done = 0

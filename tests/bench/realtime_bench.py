@@ -14,9 +14,12 @@ For each ``--rates`` value (actions per second), over ``--seconds`` of acting it
 
 - action period (between consecutive actions of one episode): mean, p50, p99, max, and
   its jitter against the period;
-- lateness against the deadline (action published minus state arrival minus the
-  period): p50, p99, max, and the deadlines missed by more than ``--tolerance-ms``;
-- state -> action latency (callback entry to publish): p50, p99;
+- lateness against the deadline (the action handed to ``publish`` minus the state's
+  arrival minus the period): p50, p99, max, and the deadlines missed by more than
+  ``--tolerance-ms``; the same measured when ``publish`` returned, and the duration of
+  the ``publish`` call (middleware and scheduler: the env node, woken by the action,
+  may run on this core before the call returns);
+- state -> action latency (callback entry to the action's hand-off): p50, p99;
 - planning thread: rollouts per second of wall clock and of search time; model updates
   per second and their mean and max duration;
 - CPU share (CPU seconds / wall seconds) of the planning, model-learning and acting
@@ -62,7 +65,6 @@ from rl_common.ros import (
     STATE_REWARD_TOPIC,
     action_to_msg,
     experiment_info_to_msg,
-    latched_qos,
     msg_to_description,
     msg_to_experience,
     msg_to_state_reward,
@@ -86,7 +88,7 @@ def agent_options(args: argparse.Namespace, rate: float) -> dict:
     """Return the options over texplore's preset: the car as docs/benchmarks.md, real time."""
     bins = ",".join(str(b) for b in make(args.env, seed=0).planner_bins)
     return {"model": args.model, "history": args.history, "bins": bins,
-            "planner": "paralleluct", "actrate": rate, "seed": args.seed}
+            "planner": "paralleluct", "actrate": rate, "seed": args.seed, "nice": args.nice}
 
 
 def rss_mb(pid: int | str = "self") -> float:
@@ -121,7 +123,8 @@ class Record:
     """What the bench node saw: per published action, its state's arrival and its publish."""
 
     arrivals: list[float] = field(default_factory=list)
-    publishes: list[float] = field(default_factory=list)
+    handoffs: list[float] = field(default_factory=list)  # publish called
+    publishes: list[float] = field(default_factory=list)  # publish returned
     steps: list[int] = field(default_factory=list)  # the action's step within its episode
     visited: list[tuple[np.ndarray, tuple[int, ...]]] = field(default_factory=list)
     episodes: list[float] = field(default_factory=list)
@@ -146,11 +149,11 @@ class BenchAgent(Node):
         self._info_pub = self.create_publisher(RLExperimentInfo, EXPERIMENT_INFO_TOPIC,
                                                stream_qos())
         self.create_subscription(RLEnvDescription, DESCRIPTION_TOPIC, self._on_description,
-                                 latched_qos())
+                                 stream_qos(1))
         self.create_subscription(RLEnvSeedExperience, SEED_TOPIC, self._on_seed,
-                                 latched_qos(SEED_QUEUE_DEPTH))
+                                 stream_qos(SEED_QUEUE_DEPTH))
         self.create_subscription(RLStateReward, STATE_REWARD_TOPIC, self._on_state,
-                                 latched_qos())
+                                 stream_qos())
 
     def _on_description(self, msg: RLEnvDescription) -> None:
         if self.agent is not None:
@@ -190,12 +193,15 @@ class BenchAgent(Node):
                 self.step, self.reward = 0, 0.0
                 return
             action = self.agent.next_action(reward, state)
-        self._action_pub.publish(action_to_msg(action))
+        message = action_to_msg(action)
+        handoff = time.perf_counter()
+        self._action_pub.publish(message)
         published = time.perf_counter()
         self.acting = True
         self.step += 1
         r = self.record
         r.arrivals.append(arrival)
+        r.handoffs.append(handoff)
         r.publishes.append(published)
         r.steps.append(self.step)
         r.visited.append((state, tuple(self.history)))
@@ -297,12 +303,14 @@ def run(args: argparse.Namespace, rate: float) -> None:
     agent = node.agent
     r = node.record
     arrivals = np.array(r.arrivals[first:])
+    handoffs = np.array(r.handoffs[first:])
     publishes = np.array(r.publishes[first:])
     steps = np.array(r.steps[first:])
     consecutive = steps[1:] == steps[:-1] + 1  # not across an episode's reset
-    periods = np.diff(publishes)[consecutive]
-    lateness = publishes - arrivals - period
-    latency = publishes - arrivals
+    periods = np.diff(handoffs)[consecutive]
+    lateness = handoffs - arrivals - period
+    returned = publishes - arrivals - period
+    latency = handoffs - arrivals
     updates = stats.updates - stats0.updates
     durations = np.array(stats.update_seconds[-updates:] if updates else ())
     rollouts = stats.rollouts - stats0.rollouts
@@ -322,6 +330,8 @@ def run(args: argparse.Namespace, rate: float) -> None:
           f"max {np.abs(periods - period).max() * 1e3:.2f}")
     print(f"lateness vs deadline ms: {percentiles(lateness)}; missed (> {args.tolerance_ms:g} "
           f"ms late): {int((lateness > tol).sum())} of {lateness.size}")
+    print(f"the same when publish returned ms: {percentiles(returned)}; missed "
+          f"{int((returned > tol).sum())}; publish call ms: {percentiles(publishes - handoffs)}")
     print(f"state->action latency ms: p50 {np.percentile(latency, 50) * 1e3:.2f} "
           f"p99 {np.percentile(latency, 99) * 1e3:.2f}")
     print(f"planning thread: {rollouts / wall:.0f} rollouts/s of wall clock, "
@@ -364,6 +374,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--history", type=int, default=2,
                         help="past actions in the model's inputs (default 2)")
     parser.add_argument("--seed", type=int, default=1, help="the agent's seed")
+    parser.add_argument("--nice", type=int, default=10,
+                        help="added to the planning thread's niceness (the agent option "
+                             "nice; default 10, as the agent's)")
     parser.add_argument("--tolerance-ms", type=float, default=2.0,
                         help="an action later than this past its deadline misses it")
     parser.add_argument("--window", type=float, default=60.0,

@@ -8,6 +8,7 @@ learning and planning in parallel) builds on it in ``rl_agent.realtime``.
 from __future__ import annotations
 
 import time
+import weakref
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -107,10 +108,12 @@ class ModelBasedAgent(Agent):
         description: the environment's description.
         model: ``c45tree`` (alias ``tree``, ``texplore``), ``m5tree``, ``stump``,
             ``linearsplits`` (factored forests) or ``tabular`` (alias ``rmax``: R-MAX counts).
-        planner: ``uct``, ``delayeduct`` (UCT whose search nodes are the state plus the
-            history), ``paralleluct`` (alias ``realtimeuct``: UCT and model learning in
-            threads beside the acting thread, :mod:`rl_agent.realtime`; the release's
-            default), ``delayedparalleluct``, ``vi``/``valueiteration``, ``pi``/``policyiteration``,
+        planner: ``paralleluct`` (the default, the release's; alias ``realtimeuct``: UCT
+            and model learning in threads beside the acting thread,
+            :mod:`rl_agent.realtime`), ``uct`` (the same search in the acting thread: each
+            step trains, then plans), ``delayeduct`` (UCT whose search nodes are the state
+            plus the history), ``delayedparalleluct``, ``vi``/``valueiteration``,
+            ``pi``/``policyiteration``,
             ``sweeping``/``prioritizedsweeping``, or ``mbs`` (model-based simulation of a
             known action delay of ``history`` steps, planning with value iteration).
         explore: exploration, one of :data:`rl_agent.models.exploration.MODES`.
@@ -141,6 +144,12 @@ class ModelBasedAgent(Agent):
         immediate: ``paralleluct`` only: return each action at once with the best found so
             far (planning goes on between states) instead of 1 / actrate after the step
             began (the release's behaviour).
+        nice: parallel planners on Linux, in the wall-clock modes (``rollouts`` 0): added
+            to the planning thread's niceness (0 to 19, capped at 19; 0: none), so that the
+            acting thread, the middleware and the environment preempt it at once when
+            they wake (the planning thread keeps a core busy between states). The
+            model-learning thread keeps the process's priority: it holds the GIL for most
+            of its work, and a descheduled holder would delay the acting thread.
         maxnodes: UCT's cap on the rows of its node table and of its prediction table; a
             full table drops its least recently used half (0: as many as 32 MiB of
             tables hold, 32768 for the car's 4 features and 7 actions).
@@ -164,7 +173,7 @@ class ModelBasedAgent(Agent):
         description: EnvDescription,
         *,
         model: str = "c45tree",
-        planner: str = "uct",
+        planner: str = "paralleluct",
         explore: str = "greedy",
         combo: str = "best",
         nmodels: int = 1,
@@ -182,6 +191,7 @@ class ModelBasedAgent(Agent):
         rollouts: int = 0,
         maxnodes: int = 0,
         immediate: bool = False,
+        nice: int = 10,
         max_experiences: int = 0,
         seed: SeedLike = None,
     ) -> None:
@@ -203,6 +213,8 @@ class ModelBasedAgent(Agent):
         if min(history, nstates, rollouts, maxnodes, max_experiences) < 0 or nmodels < 1:
             raise ValueError("history, nstates, rollouts, maxnodes and max_experiences must "
                              "be >= 0 and nmodels >= 1")
+        if not 0 <= nice <= 19:
+            raise ValueError(f"nice must be in [0, 19], got {nice}")
         if planner_kind == "mbs" and not history:
             raise ValueError("the mbs planner needs the known delay as history (>= 1)")
         if learner == "rmax" and history and planner_kind != "mbs":
@@ -215,7 +227,7 @@ class ModelBasedAgent(Agent):
             "nmodels": nmodels, "reltrans": reltrans, "history": history, "nstates": nstates,
             "bins": bins, "m": m, "v": v, "n": n, "gamma": gamma, "lambda": lambda_,
             "epsilon": epsilon, "actrate": actrate, "rollouts": rollouts, "maxnodes": maxnodes,
-            "immediate": immediate, "max_experiences": max_experiences,
+            "immediate": immediate, "nice": nice, "max_experiences": max_experiences,
             "seed": seed if isinstance(seed, int) else None,
         }
         self._learner = learner
@@ -303,13 +315,21 @@ class ModelBasedAgent(Agent):
         return model, planner
 
     def _start_threads(self) -> RealTimePlanner | None:
-        """Start the model-learning and planning threads of the parallel planners."""
+        """Start the model-learning and planning threads of the parallel planners.
+
+        They stop when :meth:`close` is called, and at the latest when this agent is
+        garbage-collected (the threads hold the planner, not the agent).
+        """
         if not self._planner_kind.endswith("paralleluct"):
             return None
         o = self.options
-        return RealTimePlanner(self.model, self.planner, period=1.0 / o["actrate"],
-                               wait=not o["immediate"], rollouts=o["rollouts"],
-                               histories=self.history_length > 0)
+        realtime = RealTimePlanner(self.model, self.planner, period=1.0 / o["actrate"],
+                                   wait=not o["immediate"], rollouts=o["rollouts"],
+                                   histories=self.history_length > 0,
+                                   nice=0 if o["rollouts"] else o["nice"])
+        #: closes the threads once: at close(), or when this agent is collected
+        self._close_threads = weakref.finalize(self, realtime.close)
+        return realtime
 
     def _restart(self) -> None:
         """Forget the current episode."""
@@ -399,9 +419,19 @@ class ModelBasedAgent(Agent):
         return None if self._realtime is None else self._realtime.stats
 
     @property
-    def pending_history(self) -> tuple[int, ...]:
-        """The history of the experience the next step completes (actions before the last)."""
-        return self._prev_history
+    def learnt_count(self) -> int:
+        """How many experiences the model was trained on (seeds included)."""
+        return len(self._log)
+
+    def learnt_since(self, start: int) -> list[tuple[Experience, tuple[int, ...]]]:
+        """Return ``(experience, history before it)`` of what was learnt after ``start``.
+
+        These are what :meth:`replay` takes back: with ``planner=mbs`` (a known delay) an
+        experience carries the action that took effect, not the one sent, and the first
+        ``delay`` steps of an episode teach nothing; a log of the steps as they came would
+        be replayed with the wrong actions.
+        """
+        return self._log[start:]
 
     @property
     def learning(self) -> bool:
@@ -501,5 +531,5 @@ class ModelBasedAgent(Agent):
     def close(self) -> None:
         """Stop and join the parallel planner's threads (if any)."""
         if self._realtime is not None:
-            self._realtime.close()
+            self._close_threads()
             self._realtime = None

@@ -485,8 +485,7 @@ class AgentNode(Node):
             self._prev_state, self._prev_action, reward, state, terminal and not truncated
         )
         learning = self.agent.learning
-        history = (self.agent.pending_history if isinstance(self.agent, ModelBasedAgent)
-                   else ())
+        learnt = self.agent.learnt_count if isinstance(self.agent, ModelBasedAgent) else None
         if truncated:
             self.agent.truncate(reward, state)  # learnt, as in the runner; no action taken
             self._end_episode()
@@ -496,7 +495,11 @@ class AgentNode(Node):
         else:
             self._act(state, self.agent.next_action(reward, state))
         if self.store is not None and learning:  # after the answer: no fsync in its latency
-            self.store.append(experience, history=history)
+            if learnt is None:
+                self.store.append(experience)
+            else:  # what the model learnt, as replay takes it back (see learnt_since)
+                for learnt_experience, history in self.agent.learnt_since(learnt):
+                    self.store.append(learnt_experience, history=history)
         self._check_cap(learning)
 
     def _act(self, state: np.ndarray, action: int) -> None:

@@ -39,6 +39,8 @@ An exception in a background thread stops the agent: the next :meth:`act` or
 
 from __future__ import annotations
 
+import os
+import sys
 import threading
 import time
 from collections import deque
@@ -97,10 +99,13 @@ class RealTimePlanner:
             history); a :class:`FactoredModel` always gets them.
         chunk_seconds: planning time between two looks at the root and the model (the
             acting thread waits at most about this long for the search tables).
+        nice: added to the planning thread's niceness on Linux (capped at 19; 0: none;
+            elsewhere ignored, where a priority is not per thread).
         clock: the monotonic clock of the deadlines.
 
     Raises:
-        ValueError: for a non-positive ``period`` or ``chunk_seconds``.
+        ValueError: for a non-positive ``period`` or ``chunk_seconds``, a negative
+            ``rollouts``, or ``nice`` outside [0, 19].
     """
 
     def __init__(
@@ -113,10 +118,12 @@ class RealTimePlanner:
         rollouts: int = 0,
         histories: bool = False,
         chunk_seconds: float = 0.002,
+        nice: int = 0,
         clock: Callable[[], float] = time.perf_counter,
     ) -> None:
-        if period <= 0 or chunk_seconds <= 0 or rollouts < 0:
-            raise ValueError("need period > 0, chunk_seconds > 0 and rollouts >= 0")
+        if period <= 0 or chunk_seconds <= 0 or rollouts < 0 or not 0 <= nice <= 19:
+            raise ValueError("need period > 0, chunk_seconds > 0, rollouts >= 0 and "
+                             "nice in [0, 19]")
         self.model = model
         self.planner = planner
         self.period = float(period)
@@ -124,6 +131,7 @@ class RealTimePlanner:
         self.rollouts = int(rollouts)
         self.histories = bool(histories)
         self.chunk_seconds = float(chunk_seconds)
+        self.nice = int(nice)
         self.clock = clock
         self._packs = isinstance(model, FactoredModel)
         self._model_lock = threading.Lock()
@@ -301,6 +309,10 @@ class RealTimePlanner:
     # -- the planning thread -----------------------------------------------------------
 
     def _plan_loop(self, stop: threading.Event) -> None:
+        if self.nice and sys.platform.startswith("linux"):  # this thread's priority only
+            tid = threading.get_native_id()
+            os.setpriority(os.PRIO_PROCESS, tid,
+                           min(19, os.getpriority(os.PRIO_PROCESS, tid) + self.nice))
         cpu0 = time.thread_time()
         chunk = 1
         while not stop.is_set():
