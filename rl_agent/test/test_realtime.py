@@ -1,5 +1,6 @@
 """The real-time architecture: threads' lifecycle, errors, deadlines, model swaps, seeding."""
 
+import gc
 import os
 import sys
 import threading
@@ -78,6 +79,15 @@ def test_the_planning_thread_alone_yields_its_priority_in_the_wall_clock_modes()
         assert agent._realtime.nice == 0  # noqa: SLF001
     with pytest.raises(ValueError, match="nice must be in"):
         chain_agent(nice=20)
+
+
+def test_an_agent_dropped_without_close_stops_its_threads():
+    agent = chain_agent(rollouts=0)  # the wall clock: the planner would run on and on
+    workers = agent._realtime._workers  # noqa: SLF001
+    del agent
+    gc.collect()
+    assert not any(w.alive for w in workers)
+    assert background_threads() == []
 
 
 def test_paralleluct_learns_the_chain():
