@@ -391,18 +391,30 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parts = parser.add_subparsers(dest="part")
     random_part = parts.add_parser("random", help="random-policy costs and scikit-learn")
-    random_part.add_argument("--sizes", type=int, nargs="+", default=[100, 1000, 10000])
-    random_part.add_argument("--queries", type=int, default=2000)
+    random_part.add_argument("--sizes", type=int, nargs="+", default=[100, 1000, 10000],
+                             help="experience-set sizes to train to and measure at "
+                                  "(default: %(default)s)")
+    random_part.add_argument("--queries", type=int, default=2000,
+                             help="queries timed per size (default: %(default)s)")
     random_part.add_argument("--domains", nargs="+", default=["fuelworld", "car2to7"],
-                             choices=["fuelworld", "car2to7"])
+                             choices=["fuelworld", "car2to7"],
+                             help="domains to run (default: %(default)s)")
     tex = parts.add_parser("texplore", help="change table and costs on texplore trajectories")
-    tex.add_argument("--steps", type=int, default=2000)
-    tex.add_argument("--rollouts", type=int, default=30)
-    tex.add_argument("--sizes", type=int, nargs="+", default=[300, 2000])
-    tex.add_argument("--probe-states", type=int, default=150)
-    tex.add_argument("--cache", default="", help="directory of recorded trajectories")
+    tex.add_argument("--steps", type=int, default=2000,
+                     help="steps of each recorded trajectory (default: %(default)s)")
+    tex.add_argument("--rollouts", type=int, default=30,
+                     help="UCT rollouts per action while recording (default: %(default)s)")
+    tex.add_argument("--sizes", type=int, nargs="+", default=[300, 2000],
+                     help="experience counts at which the costs are measured "
+                          "(default: %(default)s)")
+    tex.add_argument("--probe-states", type=int, default=150,
+                     help="visited states whose predictions are probed after every update "
+                          "(default: %(default)s)")
+    tex.add_argument("--cache", default="",
+                     help="directory of recorded trajectories, written on the first run and "
+                          "read after (default: none, record every time)")
     tex.add_argument("--domains", nargs="+", default=list(TEXPLORE_CASES),
-                     choices=list(TEXPLORE_CASES))
+                     choices=list(TEXPLORE_CASES), help="domains to run (default: all)")
     parts.add_parser("c45", help="one C4.5 tree's predict and add")
     args = parser.parse_args()
     {"texplore": run_texplore, "c45": run_c45}.get(args.part, run_random)(

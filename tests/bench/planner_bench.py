@@ -49,8 +49,13 @@ def rss_mb() -> float:
 
 
 def peak_rss_mb() -> float:
-    """Return this process's peak resident set size in MB (Linux: ru_maxrss is in kB)."""
-    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    """Return this process's peak resident set size in MB (Linux: VmHWM).
+
+    Not ``getrusage``'s ``ru_maxrss``: a child started with fork and exec keeps the
+    parent's peak at the fork there, which hid the memory runs' own peaks.
+    """
+    with open("/proc/self/status") as f:
+        return next(int(line.split()[1]) for line in f if line.startswith("VmHWM:")) / 1024
 
 
 def loop(env, agent, name: str, count: int):
