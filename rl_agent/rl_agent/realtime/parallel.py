@@ -331,11 +331,13 @@ class RealTimePlanner:
                     else:
                         self.planner.plan_on_new_model()
                 start = self.clock()
+                # left: one chunk, or in the reproducible mode every rollout still owed at
+                # once (the acting thread waits for them; no model change comes meanwhile)
                 if self._packs:
-                    self.planner.search(*root, min(chunk, left))
+                    self.planner.search(*root, left)
                 else:
                     with self._model_lock:
-                        self.planner.search(*root, min(chunk, left))
+                        self.planner.search(*root, left)
                 elapsed = self.clock() - start
                 done = self.planner.last_rollouts
                 waits = self.wait and not self.rollouts  # act() reads it at the deadline
