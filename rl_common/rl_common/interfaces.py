@@ -179,8 +179,10 @@ class Agent(ABC):
     def replay(
         self, experiences: Sequence[Experience], histories: Sequence[Sequence[int]]
     ) -> None:
-        """Learn again from experiences logged as they happened (a resume after a crash).
+        """Learn again from the experiences a log kept of this agent (a resume after a crash).
 
+        The log keeps what the agent learnt from: the steps as they came, or what an agent
+        made of them (a model-based agent with a known delay relabels their actions).
         ``histories[i]`` is the past actions before ``experiences[i]``, oldest first (empty
         for an agent without a history). By default :meth:`seed_with` of the experiences.
         """
