@@ -1,10 +1,13 @@
+import subprocess
+import sys
+
 import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from sklearn.tree import DecisionTreeClassifier
 
-from rl_agent.models.c45 import C45Tree
+from rl_agent.models.c45 import HIST_CLASSES, C45Tree
 from rl_agent.models.flat_tree import FlatTree, tree_change
 from rl_agent.models.model import Change
 
@@ -344,32 +347,29 @@ def test_no_change_reported_means_no_prediction_moved(seed):
     assert quiet > 100
 
 
-def reference_root_split(X, y, equal_splits=True):
-    """The root split by a plain scan (scan order wins ties): (ratio, input, value, is_eq)."""
+def reference_root_ratios(X, y, equal_splits=True):
+    """Every root split candidate's gain ratio by a plain scan: {(input, value, is_eq): ratio}."""
     from rl_agent.models.c45 import entropy, gain_ratio
 
     _, cls = np.unique(y, return_inverse=True)
     n, n_classes = len(y), cls.max() + 1
     total = np.bincount(cls, minlength=n_classes)
     info_all = entropy(total, n)
-    best = (-1.0, -1, 0.0, 0)
+    ratios = {}
     for dim in range(X.shape[1]):
         values = np.unique(X[:, dim])
         for i, v in enumerate(values[:-1]):
             below = np.bincount(cls[X[:, dim] <= v], minlength=n_classes)
-            ratio = gain_ratio(below, int(below.sum()), total, n, info_all)
-            if ratio > best[0]:
-                best = (ratio, dim, v, 0)
+            ratios[dim, v, 0] = gain_ratio(below, int(below.sum()), total, n, info_all)
             if equal_splits and i > 0:
                 group = np.bincount(cls[X[:, dim] == v], minlength=n_classes)
-                ratio = gain_ratio(group, int(group.sum()), total, n, info_all)
-                if ratio > best[0]:
-                    best = (ratio, dim, v, 1)
-    return best
+                ratios[dim, v, 1] = gain_ratio(group, int(group.sum()), total, n, info_all)
+    return ratios
 
 
+@pytest.mark.parametrize("continuous_y", [False, True])
 @pytest.mark.parametrize("seed", range(6))
-def test_root_split_matches_a_plain_scan_on_mixed_inputs(seed):
+def test_root_split_matches_a_plain_scan_on_mixed_inputs(seed, continuous_y):
     # Inputs of every kind the split search numbers differently: continuous values, integers
     # in a wide range, small integers with negatives, one-hot columns.
     rng = np.random.default_rng(seed)
@@ -381,10 +381,41 @@ def test_root_split_matches_a_plain_scan_on_mixed_inputs(seed):
         rng.integers(0, 2, n).astype(float),
     ])
     y = (X[:, 0] + 0.5 * X[:, 2] > 0).astype(float) + (rng.random(n) < 0.2)
+    if continuous_y:  # every output its own class: the sorted search, not the histograms
+        y = y + 0.01 * rng.random(n)
+        assert np.unique(y).size > HIST_CLASSES
     tree = C45Tree(4, tie_margin=0.0, partial_rebuild=False)
     tree.add_batch(X, y)
-    ratio, dim, value, is_eq = reference_root_split(X, y)
-    assert ratio >= 1e-4
-    assert (tree.tree.feature[0], tree.tree.threshold[0], tree.tree.equal[0]) == (
-        dim, value, is_eq,
-    )
+    ratios = reference_root_ratios(X, y)
+    best = max(ratios.values())
+    assert best >= 1e-4
+    root = (int(tree.tree.feature[0]), float(tree.tree.threshold[0]), int(tree.tree.equal[0]))
+    # a best candidate (mathematically equal ratios may differ in their last bits)
+    assert ratios[root] >= best - 1e-12
+
+
+def test_continuous_outputs_build_in_linear_memory():
+    # 12,000 examples whose outputs are all distinct (a continuous feature's changes, as
+    # texplore's default C4.5 trees see them on Mountain Car): histograms per (input value,
+    # class) would need 12,000 x 3 x 12,000 counts (3.5 GB); the sorted search needs O(n).
+    code = """
+import numpy as np
+from rl_agent.models.c45 import C45Tree
+def hwm():
+    with open('/proc/self/status') as f:
+        return next(int(l.split()[1]) for l in f if l.startswith('VmHWM')) / 1024
+rng = np.random.default_rng(0)
+n = 12000
+X = np.column_stack([rng.uniform(-1.2, 0.6, n), rng.uniform(-0.07, 0.07, n),
+                     rng.integers(0, 3, n)])
+y = X[:, 1] - 0.0025 * np.cos(3 * X[:, 0])
+C45Tree(3, seed=0).add_batch(X[:50], y[:50])  # compiled before the peak is read
+before = hwm()
+tree = C45Tree(3, seed=0, partial_rebuild=False)
+tree.add_batch(X, y)
+assert tree.tree.leaf_n.size > 1000
+print(hwm() - before)
+"""
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True, timeout=600)
+    assert float(out.stdout) < 100  # MB

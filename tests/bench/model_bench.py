@@ -27,7 +27,9 @@ in ``--cache``, the model is trained step by step as the agent does:
   scratch), ``query_packed`` from Python, and the public ``FactoredModel.query``.
 
 ``c45``: one C4.5 tree at 1000 examples of a noisy task: microseconds per predict and per
-add.
+add; then full builds on Mountain Car-like data whose outputs are all distinct (as a
+continuous feature's changes are for the texplore default, C4.5): CPU ms per build and the
+process's peak RSS after it.
 
     python tests/bench/model_bench.py random --sizes 100 1000 10000
     python tests/bench/model_bench.py texplore --steps 2000 --rollouts 30 --cache /tmp/traj
@@ -384,6 +386,22 @@ def run_c45(args: argparse.Namespace) -> None:
     add = (time.process_time() - start) / 100
     print(f"C45Tree at 1000 examples: predict {predict * 1e6:.1f} us, add {add * 1e6:.1f} us "
           f"({tree.rebuilds - rebuilds} rebuilds in 100 adds)")
+    for n in (1000, 3000, 6000, 12000):
+        X = np.column_stack([rng.uniform(-1.2, 0.6, n), rng.uniform(-0.07, 0.07, n),
+                             rng.integers(0, 3, n)])
+        y = X[:, 1] + 0.001 * (X[:, 2] - 1) - 0.0025 * np.cos(3 * X[:, 0])
+        tree = C45Tree(3, seed=0, partial_rebuild=False)
+        start = time.process_time()
+        tree.add_batch(X, y)
+        cpu = time.process_time() - start
+        print(f"C45Tree full build, {n} examples, {np.unique(y).size} distinct outputs: "
+              f"{cpu * 1e3:.0f} ms CPU, peak RSS {peak_rss_mb():.0f} MB")
+
+
+def peak_rss_mb() -> float:
+    """Return this process's peak resident set size in MB (Linux: VmHWM)."""
+    with open("/proc/self/status") as f:
+        return next(int(line.split()[1]) for line in f if line.startswith("VmHWM")) / 1024
 
 
 def main() -> None:

@@ -18,6 +18,8 @@ the learner's numpy generator at every build.
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numba
 import numpy as np
 
@@ -70,8 +72,10 @@ class C45Tree(DiscreteTreeLearner):
         min_gain_ratio: a node whose best gain ratio is below this becomes a leaf (1e-4).
         tie_margin: candidates whose gain ratios differ by less than this tie, and a tie is
             broken uniformly at random. The release's C4.5 code sets 0 (the first best
-            candidate in scan order wins, no randomness); the default 1e-9 makes exactly
-            equal ratios, up to rounding, tie as the paper describes.
+            candidate in scan order wins, no randomness; ratios are summed one example at
+            a time, so mathematically equal ones may differ in their last bits); the
+            default 1e-9 makes exactly equal ratios, up to rounding, tie as the paper
+            describes.
         equal_splits: also try ``x == v`` tests (the release: always on).
         error_threshold: rebuild when the new output's frequency in its leaf is below this
             (0.75).
@@ -182,33 +186,45 @@ def uniform(state):  # pragma: no cover (compiled)
     return (z >> np.uint64(11)) * (1.0 / 9007199254740992.0)
 
 
-@numba.njit(nogil=True, cache=True)
-def gain_ratio(left_counts, n_left, total_counts, n, info_all):  # pragma: no cover
-    """Return the gain ratio of splitting ``n`` examples into ``n_left`` and the rest.
+@numba.njit(nogil=True, cache=True, inline="always")
+def xlogx(c):  # pragma: no cover (compiled)
+    """Return ``c log c`` (0 for 0): a class count's term of an entropy sum."""
+    return c * np.log(c) if c > 0 else 0.0
 
-    ``left_counts`` and ``total_counts`` count the examples of each output class on the left
-    and in all; ``info_all`` is the entropy of ``total_counts``. Empty classes contribute
-    nothing (no log 0) and a split with an empty side scores 0 (no division by 0).
+
+@numba.njit(nogil=True, cache=True)
+def split_ratio(n_left, s_left, n_right, s_right, info_all):  # pragma: no cover (compiled)
+    """Return the gain ratio of a split into ``n_left`` and ``n_right`` examples.
+
+    ``s_left`` and ``s_right`` are the sums of :func:`xlogx` over each side's class counts
+    (a side's entropy is ``log n - s / n``); ``info_all`` is the entropy of all of them. A
+    split with an empty side scores 0 (no division by 0).
     """
-    n_right = n - n_left
     if n_left == 0 or n_right == 0:
         return 0.0
-    info_left = 0.0
-    info_right = 0.0
-    for k in range(total_counts.size):
-        cl = left_counts[k]
-        cr = total_counts[k] - cl
-        if cl > 0:
-            p = cl / n_left
-            info_left -= p * np.log(p)
-        if cr > 0:
-            p = cr / n_right
-            info_right -= p * np.log(p)
+    n = n_left + n_right
+    info_left = np.log(n_left) - s_left / n_left
+    info_right = np.log(n_right) - s_right / n_right
     p_left = n_left / n
     p_right = n_right / n
     gain = info_all - (p_left * info_left + p_right * info_right)
     split_info = -(p_left * np.log(p_left) + p_right * np.log(p_right))
     return gain / split_info if split_info > 0.0 else 0.0
+
+
+@numba.njit(nogil=True, cache=True)
+def gain_ratio(left_counts, n_left, total_counts, n, info_all):  # pragma: no cover
+    """Return the gain ratio of splitting ``n`` examples into ``n_left`` and the rest.
+
+    ``left_counts`` and ``total_counts`` count the examples of each output class on the left
+    and in all; ``info_all`` is the entropy of ``total_counts`` (see :func:`split_ratio`).
+    """
+    s_left = 0.0
+    s_right = 0.0
+    for k in range(total_counts.size):
+        s_left += xlogx(left_counts[k])
+        s_right += xlogx(total_counts[k] - left_counts[k])
+    return split_ratio(n_left, s_left, n - n_left, s_right, info_all)
 
 
 @numba.njit(nogil=True, cache=True)
@@ -369,6 +385,129 @@ def _best_split(
     return best, best_dim, best_val, best_eq
 
 
+#: A build scans each input's values through class histograms per value, the release's
+#: way, while the histograms (distinct input values times output classes) stay within
+#: this many counts and there are at most :data:`HIST_CLASSES` classes; otherwise it
+#: sorts each node's values (:func:`_best_split_sorted`). Continuous outputs, whose every
+#: value is a class, made the histograms O(examples^2): 550 MB and 18 s for one tree of
+#: 6000 Mountain Car examples.
+HIST_CELLS = 1 << 20
+HIST_CLASSES = 64
+
+
+class SortScratch(NamedTuple):
+    """Scratch space of :func:`_best_split_sorted`, allocated once per build."""
+
+    xl: np.ndarray  # (n + 1,): xlogx(c)
+    keys: np.ndarray  # (n,): the node's slots of one input, ascending
+    order: np.ndarray  # (n,): the positions in idx of those examples
+    bucket: np.ndarray  # (n + 1,): counting-sort scratch
+    below: np.ndarray  # (classes,): counts below the cut, kept zeroed
+    group: np.ndarray  # (classes,): counts of the current value, kept zeroed
+
+
+@numba.njit(nogil=True, cache=True)
+def _sort_scratch(n, n_classes):  # pragma: no cover (compiled)
+    """Return the :class:`SortScratch` of a build of ``n`` examples and ``n_classes``."""
+    xl = np.empty(n + 1)
+    for c in range(n + 1):
+        xl[c] = xlogx(c)
+    return SortScratch(xl, np.empty(n, dtype=np.int64), np.empty(n, dtype=np.int64),
+                       np.empty(n + 1, dtype=np.int64), np.zeros(n_classes, dtype=np.int64),
+                       np.zeros(n_classes, dtype=np.int64))
+
+
+@numba.njit(nogil=True, cache=True)
+def _sorted_slots(slot, offset, idx, lo, hi, dim, S):  # noqa: N803  # pragma: no cover
+    """Sort input ``dim``'s slots of ``idx[lo:hi]`` into ``S.keys`` (positions: ``S.order``).
+
+    ``S.keys[:m]`` gets the slots ascending, ``S.order[:m]`` their positions in ``idx``: a
+    counting sort when the input has at most about twice as many distinct values as the
+    node has examples, else a sort.
+    """
+    m = hi - lo
+    keys, order, bucket = S.keys, S.order, S.bucket
+    r0 = offset[dim]
+    span = offset[dim + 1] - r0
+    if span <= 2 * m + 16:
+        bucket[: span + 1] = 0
+        for i in range(lo, hi):
+            bucket[slot[idx[i], dim] - r0 + 1] += 1
+        for r in range(span):
+            bucket[r + 1] += bucket[r]
+        for i in range(lo, hi):
+            r = slot[idx[i], dim] - r0
+            order[bucket[r]] = i
+            bucket[r] += 1
+        for p in range(m):
+            keys[p] = slot[idx[order[p]], dim]
+    else:
+        for i in range(m):
+            keys[i] = slot[idx[lo + i], dim]
+        by_value = np.argsort(keys[:m])
+        for p in range(m):
+            order[p] = lo + by_value[p]
+        keys[:m] = keys[by_value]
+
+
+@numba.njit(nogil=True, cache=True)
+def _best_split_sorted(
+    slot, uniq, offset, cls, idx, lo, hi, total, s_total, info_all, feat_pct, margin,
+    equal_splits, state, S,  # noqa: N803
+):  # pragma: no cover (compiled)
+    """:func:`_best_split` by sorting: the same candidates, in the same order, O(1) each.
+
+    Each input's slots at the node are sorted (:func:`_sorted_slots`); the class counts
+    below the cut and in the current value's group are kept with their :func:`xlogx` sums
+    (``s_total``: the node's) updated one example at a time, so that memory is
+    O(examples + classes) however many distinct inputs and outputs there are. ``S`` is a
+    :class:`SortScratch`.
+    """
+    m = hi - lo
+    keys, order, xl, below, group = S.keys, S.order, S.xl, S.below, S.group
+    best, best_dim, best_val, best_eq = -1.0, -1, 0.0, 0
+    n_ties = 0
+    for dim in range(slot.shape[1]):
+        _sorted_slots(slot, offset, idx, lo, hi, dim, S)
+        n_below = 0
+        s_below, s_above = 0.0, s_total
+        i = 0
+        while i < m:
+            r = keys[i]
+            s_group, s_rest = 0.0, s_total
+            j = i
+            while j < m and keys[j] == r:
+                c = cls[idx[order[j]]]
+                b, g, t = below[c], group[c], total[c]
+                s_below += xl[b + 1] - xl[b]
+                s_above += xl[t - b - 1] - xl[t - b]
+                s_group += xl[g + 1] - xl[g]
+                s_rest += xl[t - g - 1] - xl[t - g]
+                below[c] = b + 1
+                group[c] = g + 1
+                j += 1
+            n_group = j - i
+            n_below += n_group
+            # As in _best_split: the largest value is no cut, x == min no equal test.
+            if j < m and (feat_pct == 0.0 or uniform(state) >= feat_pct):
+                v = uniq[r]
+                ratio = split_ratio(n_below, s_below, m - n_below, s_above, info_all)
+                take, n_ties = is_better(ratio, best, n_ties, margin, state)
+                if take:
+                    best, best_dim, best_val, best_eq = ratio, dim, v, 0
+                if equal_splits and i > 0:
+                    ratio = split_ratio(n_group, s_group, m - n_group, s_rest, info_all)
+                    take, n_ties = is_better(ratio, best, n_ties, margin, state)
+                    if take:
+                        best, best_dim, best_val, best_eq = ratio, dim, v, 1
+            for q in range(i, j):
+                group[cls[idx[order[q]]]] = 0
+            i = j
+        for i in range(lo, hi):
+            below[cls[idx[i]]] = 0
+    return best, best_dim, best_val, best_eq
+
+
 @numba.njit(nogil=True, cache=True)
 def _partition(X, idx, buf, lo, hi, dim, value, is_equal):  # pragma: no cover (compiled)
     """Reorder ``idx[lo:hi]`` stably so that the examples passing the test come first.
@@ -421,14 +560,19 @@ def build(
     counts = np.zeros(n)
     idx = np.arange(n)
     buf = np.empty(n, dtype=np.int64)
+    # Class counts of the current node and its distinct classes (ascending), then the
+    # split searches' scratch space: allocated once per build, O(n + classes), plus at
+    # most HIST_CELLS histogram counts.
     total = np.zeros(n_classes, dtype=np.int64)
-    # Scratch space of the split searches, allocated once per build.
+    node_cls = np.empty(n, dtype=np.int64)
     slot, uniq, offset = _slots(X)
     n_slots = offset[-1]
-    hist = np.zeros(n_slots * n_classes, dtype=np.int64)
-    seen = np.zeros(n_slots, dtype=np.int64)
-    present = np.empty(n, dtype=np.int64)
+    use_hist = n_classes <= HIST_CLASSES and n_slots * n_classes <= HIST_CELLS
+    hist = np.zeros(n_slots * n_classes if use_hist else 0, dtype=np.int64)
+    seen = np.zeros(n_slots if use_hist else 0, dtype=np.int64)
+    present = np.empty(n if use_hist else 0, dtype=np.int64)
     below = np.zeros(n_classes, dtype=np.int64)
+    scratch = _sort_scratch(0 if use_hist else n, 0 if use_hist else n_classes)
     # Stack of pending nodes: node id, example range, old node id, build mode.
     s_node = np.empty(cap, dtype=np.int64)
     s_lo = np.empty(cap, dtype=np.int64)
@@ -443,30 +587,49 @@ def build(
         top -= 1
         node, lo, hi, old, mode = s_node[top], s_lo[top], s_hi[top], s_old[top], s_mode[top]
         built_n[node] = hi - lo
-        total[:] = 0
+        n_distinct = 0
         for i in range(lo, hi):
-            total[cls[idx[i]]] += 1
+            c = cls[idx[i]]
+            if total[c] == 0:
+                node_cls[n_distinct] = c
+                n_distinct += 1
+            total[c] += 1
+        classes = node_cls[:n_distinct]
+        classes.sort()
         split = False
         if mode == _KEEP:
             split = old_feature[old] >= 0
             dim, value, is_equal = old_feature[old], old_threshold[old], old_equal[old]
-        elif np.count_nonzero(total) > 1:
+        elif n_distinct > 1:
             searched += 1
-            ratio, dim, value, is_equal = _best_split(
-                slot, uniq, offset, cls, idx, lo, hi, total, entropy(total, hi - lo),
-                feat_pct, margin, equal_splits, state, hist, seen, present, below,
-            )
+            info_all, s_total = 0.0, 0.0
+            for c in classes:
+                p = total[c] / (hi - lo)
+                info_all -= p * np.log(p)
+                s_total += xlogx(total[c])
+            if use_hist:
+                ratio, dim, value, is_equal = _best_split(
+                    slot, uniq, offset, cls, idx, lo, hi, total, info_all, feat_pct, margin,
+                    equal_splits, state, hist, seen, present, below,
+                )
+            else:
+                ratio, dim, value, is_equal = _best_split_sorted(
+                    slot, uniq, offset, cls, idx, lo, hi, total, s_total, info_all,
+                    feat_pct, margin, equal_splits, state, scratch,
+                )
             split = ratio >= min_gain_ratio
         if not split:
             leaf[node] = n_leaves
             leaf_n[n_leaves] = hi - lo
-            for k in range(n_classes):
-                if total[k] > 0:
-                    value_ids[n_values] = k
-                    counts[n_values] = total[k]
-                    n_values += 1
+            for c in classes:
+                value_ids[n_values] = c
+                counts[n_values] = total[c]
+                n_values += 1
             n_leaves += 1
             start[n_leaves] = n_values
+        for c in classes:
+            total[c] = 0
+        if not split:
             continue
         mid = _partition(X, idx, buf, lo, hi, dim, value, is_equal)
         feature[node], threshold[node], equal[node] = dim, value, is_equal
