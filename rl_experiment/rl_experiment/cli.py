@@ -167,7 +167,9 @@ def config_tokens(path: str) -> list[str]:
     """Return the flags that the YAML file at ``path`` stands for (its ``run`` key is skipped).
 
     Keys are the flags' names; ``agent_options`` and ``env_options`` may hold options too
-    (as in ``config.json``).
+    (as in ``config.json``). A ROS 2 parameters file of one node (``NODE: {ros__parameters:
+    {...}}``, as the agent node's ``--params-file`` takes) is read as its parameters, so
+    one file configures both.
 
     Raises:
         UsageError: if the file cannot be read, is not a mapping, or has a bad key or value.
@@ -178,6 +180,12 @@ def config_tokens(path: str) -> list[str]:
         raise UsageError(f"cannot read --config {path}: {exc}".splitlines()[0]) from None
     if not isinstance(data, dict):
         raise UsageError(f"--config {path} must be a mapping of option: value")
+    if len(data) == 1:
+        node = next(iter(data.values()))
+        if isinstance(node, dict) and "ros__parameters" in node:
+            data = node["ros__parameters"]
+            if not isinstance(data, dict):
+                raise UsageError(f"ros__parameters in --config {path} must be a mapping")
     data.pop("run", None)
     sections = [data.pop(key, None) or {} for key in ("agent_options", "env_options")]
     if not all(isinstance(section, dict) for section in sections):

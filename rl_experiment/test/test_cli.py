@@ -122,10 +122,21 @@ def test_yaml_config_and_flags_override_it(capsys, tmp_path):
     assert len(rows(tmp_path / "r" / "seed-4.csv")) == 7
 
 
+def test_a_ros_params_file_is_a_config(capsys, tmp_path):
+    config = tmp_path / "agent.yaml"
+    config.write_text("rl_agent:\n  ros__parameters:\n    agent: qlearner\n    alpha: 0.5\n")
+    code, _, err = run(capsys, "--config", str(config), "--env", "taxi", "--nepisodes", "1",
+                       "--out", str(tmp_path / "r"))
+    assert code == 0, err
+    saved = json.loads((tmp_path / "r" / "config.json").read_text())
+    assert saved["agent"] == "qlearner" and saved["agent_options"]["alpha"] == 0.5
+
+
 @pytest.mark.parametrize(
     "text,message",
     [
         ("agent: qlearner\nenv: taxi\ncolour: red\n", "unknown key 'colour'"),
+        ("rl_agent:\n  ros__parameters: [1]\n", "ros__parameters in --config"),
         ("agent: qlearner\nenv: taxi\nstochastic: maybe\n", "must be true or false"),
         ("agent: qlearner\nenv: taxi\nalpha: [1, 2]\n", "invalid float value"),
         ("agent: qlearner\nenv: taxi\nnepisodes: many\n",
