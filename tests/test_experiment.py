@@ -144,3 +144,22 @@ def test_docs_name_every_flag(ws_root):
     flags = {s for action in build_parser()._actions for s in action.option_strings}
     missing = sorted(f for f in flags - {"-h", "--help"} if not re.search(f"`{f}[` ]", page))
     assert not missing, f"docs/experiment.md lacks {missing}"
+
+
+def test_per_domain_config_files_configure_experiment_and_the_agent_node(ws_root, tmp_path):
+    import yaml
+
+    from rl_agent.registry import agent_options
+    from rl_experiment.cli import parse
+
+    files = sorted((ws_root / "rl_agent" / "config").glob("*.yaml"))
+    assert files
+    for path in files:
+        params = yaml.safe_load(path.read_text())["rl_agent"]["ros__parameters"]
+        assert set(params) - {"agent"} <= set(agent_options(params["agent"])), path
+        env = path.stem.split("-")[0]  # taxi.yaml: the taxi row of tests/bench/domain_table
+        launch = parse(["--config", str(path), "--env", env, "--out", str(tmp_path / env)])
+        assert launch.config.agent == params["agent"]
+        for key, value in params.items():
+            if key != "agent":
+                assert launch.config.agent_options[key] == value, (path, key)

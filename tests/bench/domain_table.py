@@ -20,7 +20,6 @@ from __future__ import annotations
 import argparse
 import csv
 import os
-import resource
 import shlex
 import subprocess
 import sys
@@ -183,11 +182,11 @@ def run_row(row: Row, seeds: str, out: Path, workers: int, config: bool) -> None
     cmd = row.command(seeds, out, workers, config)
     print("$", shlex.join(cmd), file=sys.stderr, flush=True)
     start = time.perf_counter()
-    before = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
-    code = subprocess.run(cmd, stdout=subprocess.DEVNULL).returncode
-    peak = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
-    if peak > before:  # the largest of this run's processes (kB); else an earlier row's
-        (out / "peak_rss_mb.txt").write_text(f"{peak / 1024:.1f}")
+    child = subprocess.Popen(cmd, stdout=subprocess.DEVNULL)
+    _, status, usage = os.wait4(child.pid, 0)  # its own and its workers' peak (kB)
+    child.returncode = code = os.waitstatus_to_exitcode(status)
+    if out.is_dir():  # not when the command was refused
+        (out / "peak_rss_mb.txt").write_text(f"{usage.ru_maxrss / 1024:.1f}")
     print(f"{row.name}: exit {code}, {time.perf_counter() - start:.0f} s", file=sys.stderr,
           flush=True)
 
