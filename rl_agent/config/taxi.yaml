@@ -5,7 +5,7 @@
 #
 # Why: with greedy exploration no tree has seen the +20 put-down, so no rollout ever
 # predicts it and nothing leads the taxi to the passenger and then the destination: the
-# release's default never delivers, and neither did ours (5 seeds, every episode at the
+# release's default never delivers, and neither did ours (2 seeds x 10 episodes, all at the
 # 1000-step cap). 'unknown' makes a state-action optimistic (value max_reward / (1 - gamma))
 # until every tree of every forest answers it from a leaf of at least m examples; the trees'
 # generalisation keeps that far below Taxi's 3000 pairs. m = 5 (the default): m = 3 and

@@ -390,7 +390,7 @@ def _best_split(
 #: this many counts and there are at most :data:`HIST_CLASSES` classes; otherwise it
 #: sorts each node's values (:func:`_best_split_sorted`). Continuous outputs, whose every
 #: value is a class, made the histograms O(examples^2): 550 MB and 18 s for one tree of
-#: 6000 Mountain Car examples.
+#: 6000 Mountain Car-like examples.
 HIST_CELLS = 1 << 20
 HIST_CLASSES = 64
 
