@@ -25,7 +25,7 @@ import subprocess
 import sys
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -55,7 +55,7 @@ class Row:
     flags: tuple[str, ...] = ()
     memory_mb: float = 0.0
     release: str = ""
-    by_steps: bool = field(default=False)
+    by_steps: bool = False
 
     def command(self, seeds: str, out: Path, workers: int, config: bool) -> list[str]:
         """Return the experiment command line of this row (with its config file)."""

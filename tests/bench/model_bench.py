@@ -45,6 +45,7 @@ from pathlib import Path
 
 import numba
 import numpy as np
+from planner_bench import peak_rss_mb  # a sibling script (tests/bench is on sys.path)
 from sklearn.tree import DecisionTreeClassifier, DecisionTreeRegressor
 
 from rl_agent import make_agent
@@ -396,12 +397,6 @@ def run_c45(args: argparse.Namespace) -> None:
         cpu = time.process_time() - start
         print(f"C45Tree full build, {n} examples, {np.unique(y).size} distinct outputs: "
               f"{cpu * 1e3:.0f} ms CPU, peak RSS {peak_rss_mb():.0f} MB")
-
-
-def peak_rss_mb() -> float:
-    """Return this process's peak resident set size in MB (Linux: VmHWM)."""
-    with open("/proc/self/status") as f:
-        return next(int(line.split()[1]) for line in f if line.startswith("VmHWM")) / 1024
 
 
 def main() -> None:

@@ -602,17 +602,19 @@ def build(
             dim, value, is_equal = old_feature[old], old_threshold[old], old_equal[old]
         elif n_distinct > 1:
             searched += 1
-            info_all, s_total = 0.0, 0.0
+            info_all = 0.0
             for c in classes:
                 p = total[c] / (hi - lo)
                 info_all -= p * np.log(p)
-                s_total += xlogx(total[c])
             if use_hist:
                 ratio, dim, value, is_equal = _best_split(
                     slot, uniq, offset, cls, idx, lo, hi, total, info_all, feat_pct, margin,
                     equal_splits, state, hist, seen, present, below,
                 )
             else:
+                s_total = 0.0
+                for c in classes:
+                    s_total += scratch.xl[total[c]]
                 ratio, dim, value, is_equal = _best_split_sorted(
                     slot, uniq, offset, cls, idx, lo, hi, total, s_total, info_all,
                     feat_pct, margin, equal_splits, state, scratch,
