@@ -176,10 +176,11 @@ class RecordingUCT(UCT):
         super().__init__(*args, **kwargs)
         self.taken = []
 
-    def plan_on_packed(self, packed):
+    def plan_on_packed(self, form):
+        packed = None if form is None else form[0]
         if packed is not None:
             self.taken.append((packed, packed.ints.copy(), packed.floats.copy()))
-        super().plan_on_packed(packed)
+        super().plan_on_packed(form)
 
 
 class StallingUCT(UCT):

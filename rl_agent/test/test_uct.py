@@ -5,6 +5,7 @@ import numpy as np
 import pytest
 
 from conftest import taxi_optimal_steps
+from rl_agent.models.exploration import ExplorationModel
 from rl_agent.models.factored import FactoredModel
 from rl_agent.models.model import Model, Prediction
 from rl_agent.planners.base import Discretizer
@@ -345,6 +346,34 @@ def test_compiled_and_python_model_paths_agree(k, cap, sweep):
                         uct.stats))
     assert results[0] == results[1]
     assert (results[0][3].evictions > 0) == (cap > 0)
+
+
+@pytest.mark.parametrize("k", [0, 1])
+@pytest.mark.parametrize("mode", ["unknown", "unvisitedstates", "unvisitedactions",
+                                  "variancenovelty"])
+def test_compiled_bonuses_plan_as_the_wrappers_own_queries(mode, k, sweep):
+    # the compiled search adds the bonus itself; hidden behind Wrapped, the same wrapper
+    # is asked from Python for every prediction: the searches must agree step for step
+    desc, experiences = sweep
+    kwargs = {"unknown": {"qmax": 50.0}, "variancenovelty": {"n": 3.0, "v": 2.0}}.get(
+        mode, {"n": 3.0})
+    results, bonuses = [], []
+    for hide in (False, True):
+        inner = FactoredModel(desc, learner="c45", n_trees=3, history=k, m=10, seed=0)
+        model = ExplorationModel(Wrapped(inner) if hide else inner, mode,
+                                 min_state=desc.min_state, max_state=desc.max_state, **kwargs)
+        model.update(experiences[:400:3])
+        root, history = np.array([2.0, 2.0, 1.0, 2.0]), [3] * k
+        uct = UCT(6, gamma=0.9, max_depth=10, max_time=None, max_rollouts=300, history=k,
+                  seed=3)
+        uct.set_model(Wrapped(model) if hide else model)
+        actions = [uct.best_action(root, history) for _ in range(3)]
+        results.append((actions, uct.q_values(root, history).tolist(), uct.nodes.tolist(),
+                        uct.stats))
+        bonuses.append(sum(model.query(s, a).reward - inner.query(s, a).reward
+                           for s in (e.state for e in experiences[::37]) for a in range(6)))
+    assert results[0] == results[1]
+    assert results[0][3].queries > 0 and bonuses[0] == bonuses[1] != 0  # bonuses were paid
 
 
 class Walk(Model):

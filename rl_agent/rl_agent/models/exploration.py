@@ -10,10 +10,14 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import replace
+from typing import NamedTuple
 
+import numba
 import numpy as np
 
+from rl_agent.models.factored import FactoredModel
 from rl_agent.models.model import Change, Model, Prediction
+from rl_agent.models.packed import PackedModel
 from rl_common import Experience
 from rl_common.experience import as_state
 
@@ -28,6 +32,11 @@ MODES = (
 )
 _USES_N = ("unvisitedstates", "unvisitedactions", "variancenovelty")
 _USES_V = ("variancenovelty",)
+#: A :class:`Bonus`'s ``mode``: no bonus (a plain model, or the greedy modes), then one
+#: code per bonus mode.
+NO_BONUS, UNKNOWN, UNVISITED_STATES, UNVISITED_ACTIONS, VARIANCE_NOVELTY = range(5)
+_CODES = {"unknown": UNKNOWN, "unvisitedstates": UNVISITED_STATES,
+          "unvisitedactions": UNVISITED_ACTIONS, "variancenovelty": VARIANCE_NOVELTY}
 
 StateKey = tuple[float, ...]
 
@@ -56,6 +65,124 @@ class _Points:
         out._rows[: self.size] = self.rows
         out.size = self.size
         return out
+
+
+def _frozen(array: np.ndarray) -> np.ndarray:
+    array.flags.writeable = False
+    return array
+
+
+class Bonus(NamedTuple):
+    """An exploration wrapper's bonuses as read-only arrays, for compiled code.
+
+    :func:`bonus_reward` reads it, for the wrapper's own queries and inside the planner's
+    compiled search alike.
+
+    Attributes:
+        mode: :data:`NO_BONUS`, :data:`UNKNOWN`, :data:`UNVISITED_STATES`,
+            :data:`UNVISITED_ACTIONS` or :data:`VARIANCE_NOVELTY`.
+        qmax: the optimistic value of ``unknown`` (0 in the other modes).
+        n: the novelty / unvisited bonus.
+        v: the variance bonus.
+        lo: the features' minima.
+        scale: the multipliers normalising each feature to [0, 1] (0 for a constant one).
+        visited: the visited keys, one per row, in lexicographic order: a state then the
+            action (``unvisitedactions``) or 0 (``unvisitedstates``); no rows otherwise.
+        points: the normalised states visited with each action (``variancenovelty``),
+            action ``a``'s in rows ``starts[a]`` to ``starts[a + 1]``.
+        starts: ``points``' offsets per action, for the actions up to the largest taken.
+    """
+
+    mode: int
+    qmax: float
+    n: float
+    v: float
+    lo: np.ndarray
+    scale: np.ndarray
+    visited: np.ndarray
+    points: np.ndarray
+    starts: np.ndarray
+
+
+def _bonus(mode: int, lo: np.ndarray, scale: np.ndarray, qmax: float = 0.0, n: float = 0.0,
+           v: float = 0.0, visited: np.ndarray | None = None, points: np.ndarray | None = None,
+           starts: np.ndarray | None = None) -> Bonus:
+    """Return a :class:`Bonus` of read-only copies (one array type for compiled code)."""
+    width = lo.size
+    visited = np.zeros((0, width + 1)) if visited is None else visited
+    points = np.zeros((0, width)) if points is None else points
+    starts = np.zeros(1, dtype=np.int64) if starts is None else starts
+    return Bonus(int(mode), float(qmax), float(n), float(v),
+                 *(_frozen(np.array(a, dtype=dtype, order="C")) for a, dtype in (
+                     (lo, np.float64), (scale, np.float64), (visited, np.float64),
+                     (points, np.float64), (starts, np.int64))))
+
+
+#: The bonus of a model without one (a plain :class:`FactoredModel`).
+NO_EXPLORATION = _bonus(NO_BONUS, np.zeros(1), np.zeros(1))
+
+
+@numba.njit(nogil=True, cache=True)
+def _is_visited(visited, state, last):  # pragma: no cover (compiled)
+    """Return True if the row ``(state..., last)`` is in the sorted ``visited`` rows."""
+    n = state.size
+    lo, hi = 0, visited.shape[0]
+    while lo < hi:
+        mid = (lo + hi) // 2
+        order = 0
+        for f in range(n + 1):
+            value = state[f] if f < n else last
+            if visited[mid, f] != value:
+                order = -1 if visited[mid, f] < value else 1
+                break
+        if order == 0:
+            return True
+        if order < 0:
+            lo = mid + 1
+        else:
+            hi = mid
+    return False
+
+
+@numba.njit(nogil=True, cache=True)
+def novelty_of(B, state, action):  # noqa: N803  # pragma: no cover (compiled)
+    """Return the novelty of ``(state, action)`` under ``B`` (see :class:`ExplorationModel`)."""
+    if action < 0 or action + 1 >= B.starts.size or B.starts[action] == B.starts[action + 1]:
+        return 1.0
+    n = state.size
+    best = np.inf
+    for i in range(B.starts[action], B.starts[action + 1]):
+        dist = 0.0
+        for f in range(n):
+            dist += abs(B.points[i, f] - (state[f] - B.lo[f]) * B.scale[f])
+        best = min(best, dist)
+    return min(1.0, best / n)
+
+
+@numba.njit(nogil=True, cache=True)
+def bonus_reward(  # pragma: no cover (compiled)
+    B, state, action, reward, terminal, confidence, known  # noqa: N803
+):
+    """Return ``(reward, terminal)`` of a prediction for ``(state, action)`` with ``B``'s bonus.
+
+    ``known`` is read in the ``unknown`` mode only (callers may skip computing it in the
+    others); ``confidence`` in ``variancenovelty`` only.
+    """
+    mode = B.mode
+    if mode == UNKNOWN:
+        if not known:
+            return B.qmax, 1.0
+    elif mode == UNVISITED_STATES:
+        if not _is_visited(B.visited, state, 0.0):
+            reward += B.n
+    elif mode == UNVISITED_ACTIONS:
+        if not _is_visited(B.visited, state, float(action)):
+            reward += B.n
+    elif mode == VARIANCE_NOVELTY:
+        if B.n != 0.0:  # the scan over the visits only when it pays
+            reward += B.n * novelty_of(B, state, action)
+        reward += B.v * (1.0 - confidence)
+    return reward, terminal
 
 
 class ExplorationModel(Model):
@@ -138,6 +265,7 @@ class ExplorationModel(Model):
         self._visited_states: set[StateKey] = set()
         self._visited_pairs: set[tuple[StateKey, int]] = set()
         self._points: dict[int, _Points] = {}
+        self._bonus: Bonus | None = None
 
     @property
     def n_features(self) -> int:
@@ -172,6 +300,8 @@ class ExplorationModel(Model):
         new_visit = False
         for key, e in zip(keys, experiences, strict=True):
             new_visit = self._visit(key, e.action) or new_visit
+        if new_visit:
+            self._bonus = None  # rebuilt at the next use
         if new_visit and self.n != 0:
             changed |= Change.OUTCOMES
         if changed & Change.CONFIDENCE and self.v != 0:  # the variance bonus moved
@@ -187,39 +317,52 @@ class ExplorationModel(Model):
             ValueError: if the state has the wrong length or is not finite, the action is
                 out of range, or the wrapped model rejects the history.
         """
-        key = self._key(state)
+        x = np.array(self._key(state))
         if history:
-            pred = self.model.query(np.array(key), action, history)
+            pred = self.model.query(x, action, history)
         else:
-            pred = self.model.query(np.array(key), action)
-        mode = self.mode
-        if mode == "unknown":
-            if not pred.known:
-                return replace(pred, reward=self.qmax, terminal=1.0)
-        elif mode == "unvisitedstates":
-            if key not in self._visited_states:
-                return replace(pred, reward=pred.reward + self.n)
-        elif mode == "unvisitedactions":
-            if (key, int(action)) not in self._visited_pairs:
-                return replace(pred, reward=pred.reward + self.n)
-        elif mode == "variancenovelty":
-            bonus = self.n * self.novelty(key, action) + self.v * (1.0 - pred.confidence)
-            return replace(pred, reward=pred.reward + bonus)
-        return pred
+            pred = self.model.query(x, action)
+        if _CODES.get(self.mode, NO_BONUS) == NO_BONUS:
+            return pred
+        reward, terminal = bonus_reward(self.bonus, x, int(action), float(pred.reward),
+                                        float(pred.terminal), float(pred.confidence),
+                                        bool(pred.known))
+        return replace(pred, reward=reward, terminal=terminal)
 
     def novelty(self, state: np.ndarray | StateKey, action: int) -> float:
         """Return the normalised distance, in [0, 1], from ``state`` to the visited states.
 
         Only states visited with ``action`` count (recorded in ``variancenovelty`` mode).
         """
-        key = self._key(state)
-        if (key, int(action)) in self._visited_pairs:
-            return 0.0
-        points = self._points.get(int(action))
-        if points is None:
-            return 1.0
-        dist = np.abs(points.rows - self._normalise(key)).sum(axis=1).min()
-        return min(1.0, float(dist) / self.n_features)
+        return float(novelty_of(self.bonus, np.array(self._key(state)), int(action)))
+
+    @property
+    def bonus(self) -> Bonus:
+        """The bonuses as arrays (:class:`Bonus`), as of the last update; read-only.
+
+        Rebuilt after an update that visited a new state or pair (in O(visits log
+        visits)), so that a published one never changes.
+        """
+        if self._bonus is None:
+            self._bonus = self._build_bonus()
+        return self._bonus
+
+    def _build_bonus(self) -> Bonus:
+        mode = _CODES.get(self.mode, NO_BONUS)
+        visited = points = starts = None
+        if mode == UNVISITED_STATES and self._visited_states:
+            visited = np.array([(*key, 0.0) for key in self._visited_states])
+        elif mode == UNVISITED_ACTIONS and self._visited_pairs:
+            visited = np.array([(*key, float(a)) for key, a in self._visited_pairs])
+        if visited is not None:
+            visited = visited[np.lexsort(visited.T[::-1])]
+        if mode == VARIANCE_NOVELTY and self._points:
+            top = max(self._points)
+            sizes = [self._points[a].size if a in self._points else 0 for a in range(top + 1)]
+            starts = np.concatenate([[0], np.cumsum(sizes)])
+            points = np.concatenate([self._points[a].rows for a in sorted(self._points)])
+        return _bonus(mode, self.min_state, self._scale, self.qmax or 0.0, self.n, self.v,
+                      visited, points, starts)
 
     def copy(self) -> ExplorationModel:
         """Return an independent copy, wrapping a copy of the wrapped model."""
@@ -264,3 +407,26 @@ class ExplorationModel(Model):
                 )
             return True
         return False
+
+
+def packed_form(model: Model) -> tuple[PackedModel | None, Bonus] | None:
+    """Return what compiled code plans on for ``model``: its packed forests and bonus.
+
+    A :class:`FactoredModel` has no bonus (:data:`NO_EXPLORATION`); an
+    :class:`ExplorationModel` of one adds its :attr:`~ExplorationModel.bonus`. The packed
+    forests are None while the model has no reward example (it answers
+    :func:`~rl_agent.models.model.unknown_prediction`, plus the bonus). None for any other
+    model: it is asked from Python.
+    """
+    inner, bonus = model, NO_EXPLORATION
+    if isinstance(model, ExplorationModel):
+        inner, bonus = model.model, model.bonus
+    if not isinstance(inner, FactoredModel):
+        return None
+    return (inner.packed if inner.reward_forest.n_examples else None), bonus
+
+
+def packs(model: Model) -> bool:
+    """Return True if :func:`packed_form` gives ``model``'s packed form once it is trained."""
+    inner = model.model if isinstance(model, ExplorationModel) else model
+    return isinstance(inner, FactoredModel)

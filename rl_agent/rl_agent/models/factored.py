@@ -25,7 +25,7 @@ from rl_agent.models.learner import TreeLearner
 from rl_agent.models.linear_splits import LinearSplitsTree
 from rl_agent.models.m5 import M5Tree
 from rl_agent.models.model import Change, Model, Prediction, unknown_prediction
-from rl_agent.models.packed import PackedModel, Packer, _leaf_of, query_state, unpack
+from rl_agent.models.packed import PackedModel, Packer, known_views, query_state, unpack
 from rl_agent.models.stump import Stump
 from rl_common import EnvDescription, Experience
 from rl_common.seeding import SeedLike, make_rng
@@ -287,11 +287,4 @@ def known_at(ints, floats, x):  # pragma: no cover (compiled)
     tree (generalised by the trees over their leaves' regions). A forest without examples
     (no non-terminal transition yet for the features) is unknown everywhere.
     """
-    V = unpack(ints, floats)  # noqa: N806
-    for o in range(V.weights.shape[0]):
-        for s in range(V.n_trees):
-            t = o * V.slots + s
-            j = _leaf_of(V.nodes, V.node_values, V.node_off[t], x)
-            if V.leaf_n[V.leaf_off[t] + j] < V.m:
-                return False
-    return True
+    return known_views(unpack(ints, floats), x)

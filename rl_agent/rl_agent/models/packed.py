@@ -335,6 +335,21 @@ def _leaf_of(nodes, node_values, base, x):  # pragma: no cover (compiled)
         i = base + 3 * (nodes[i + 2] + (0 if goes_left else 1))
 
 
+@numba.njit(nogil=True, cache=True)
+def known_views(V, x):  # noqa: N803  # pragma: no cover (compiled)
+    """Return True if every forest tree of ``V`` (decoded views) reaches a leaf of >= m examples.
+
+    ``x`` holds the inputs; see :func:`rl_agent.models.factored.known_at`.
+    """
+    for o in range(V.weights.shape[0]):
+        for s in range(V.n_trees):
+            t = o * V.slots + s
+            j = _leaf_of(V.nodes, V.node_values, V.node_off[t], x)
+            if V.leaf_n[V.leaf_off[t] + j] < V.m:
+                return False
+    return True
+
+
 @numba.njit(nogil=True, cache=True, inline="always")
 def _query(V, S, x):  # noqa: N803, C901  # pragma: no cover (compiled)
     """:func:`query_packed` on decoded views and a scratch that fits them."""

@@ -22,9 +22,11 @@ prediction key, the state and its history: the cached prediction of every action
 outcomes live in one shared pool), :class:`Path` (the current rollout) and a
 :data:`COUNTERS` record (sizes, the paused rollout, statistics). Each table finds its rows
 through an open-addressing hash table whose hash mixes every bit of the key. For a
-:class:`FactoredModel` the compiled code asks the packed forests itself; for any other
-model it pauses when it lacks a prediction, Python asks the model, and the search resumes
-where it stopped (so the algorithm lives in one place).
+:class:`FactoredModel`, bare or in an exploration wrapper, the compiled code asks the
+packed forests itself and adds the wrapper's bonus with the wrapper's own compiled code
+(:func:`~rl_agent.models.exploration.bonus_reward`); for any other model it pauses when it
+lacks a prediction, Python asks the model, and the search resumes where it stopped (so
+the algorithm lives in one place).
 
 A model change costs O(1): :meth:`UCT.plan_on_new_model` increments a generation number.
 Every row remembers the generation it was last checked at; the first rollout that reaches
@@ -43,15 +45,23 @@ from __future__ import annotations
 import functools
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import NamedTuple
 
 import numba
 import numpy as np
 
+from rl_agent.models.exploration import (
+    NO_BONUS,
+    NO_EXPLORATION,
+    UNKNOWN,
+    Bonus,
+    bonus_reward,
+    packed_form,
+)
 from rl_agent.models.factored import FactoredModel
 from rl_agent.models.model import Model, unknown_prediction
-from rl_agent.models.packed import PackedModel, query_packed
+from rl_agent.models.packed import PackedModel, known_views, query_packed
 from rl_agent.planners.base import Discretizer, Planner
 from rl_common import EnvDescription
 from rl_common.seeding import SeedLike, make_rng
@@ -335,8 +345,8 @@ def _store(preds, row, a, states, probs, reward, terminal, c):
 
 
 @numba.njit(nogil=True, cache=True)
-def _ask_packed(model, preds, row, a, x_in, c):
-    """Ask the packed model for ``(row, a)`` and cache it; False if the pool lacks room."""
+def _ask_packed(model, bonus, preds, row, a, x_in, c):
+    """Ask the packed model for ``(row, a)``, add ``bonus``, cache it; False if no room."""
     n_feat = preds.pool_s.shape[1]
     k = preds.keys.shape[1] - n_feat
     n_act = preds.off.shape[1]
@@ -347,7 +357,11 @@ def _ask_packed(model, preds, row, a, x_in, c):
         if past >= 0:
             x_in[n_feat + j * n_act + past] = 1.0
     x_in[n_feat + k * n_act + a] = 1.0
-    states, probs, reward, terminal, _ = query_packed(model, x_in)
+    states, probs, reward, terminal, confidence = query_packed(model, x_in)
+    if bonus.mode != NO_BONUS:
+        known = bonus.mode == UNKNOWN and known_views(model.views, x_in)
+        reward, terminal = bonus_reward(bonus, x_in[:n_feat], a, reward, terminal, confidence,
+                                        known)
     if c.pool_used + probs.size > preds.pool_p.size:
         c.need_pool = probs.size
         return False
@@ -419,7 +433,8 @@ def _finish(c):
 
 
 @numba.njit(nogil=True, cache=True)
-def _search(model, use_packed, cfg, values, preds, path, counters, root_x, root_h, target, rng):
+def _search(model, bonus, use_packed, cfg, values, preds, path, counters, root_x, root_h,
+            target, rng):
     """Run rollouts from the root until ``counters[0].rollouts`` reaches ``target``.
 
     Returns why it stopped: ``_DONE``; ``_FULL_TABLE`` (a table has no free row for the
@@ -478,7 +493,7 @@ def _search(model, use_packed, cfg, values, preds, path, counters, root_x, root_
             if not use_packed:
                 c.need_row, c.need_act = row, a
                 return _NEED
-            if not _ask_packed(model, preds, row, a, x_in, c):
+            if not _ask_packed(model, bonus, preds, row, a, x_in, c):
                 return _FULL_POOL
         c.steps += 1
         path.row[depth], path.act[depth] = vrow, a
@@ -652,7 +667,7 @@ class UCT(Planner):
         self._n_features = -1
         self._counters = np.zeros(1, dtype=COUNTERS)
         self._pool_cap = 0
-        self._snapshot: PackedModel | None = None
+        self._snapshot: tuple[PackedModel | None, Bonus] | None = None
         self._snapshot_mode = False
 
     def set_model(self, model: Model) -> None:
@@ -736,14 +751,16 @@ class UCT(Planner):
         ties = np.flatnonzero(q >= q.max() - TIE)
         return int(self.rng.choice(ties))
 
-    def plan_on_packed(self, packed: PackedModel | None) -> None:
-        """Plan on this immutable packed model from now on (a model change, O(1)).
+    def plan_on_packed(self, form: tuple[PackedModel | None, Bonus] | None) -> None:
+        """Plan on this immutable packed model and bonus from now on (a model change, O(1)).
 
-        The real-time planner's model thread publishes a :class:`FactoredModel`'s packed
-        forests; the search then never touches the live model, which trains meanwhile.
-        None (no experience yet) plans on the untrained model's answer: stay in place.
+        The real-time planner's model thread publishes a model's
+        :func:`~rl_agent.models.exploration.packed_form` (a :class:`FactoredModel`'s packed
+        forests, with an exploration wrapper's bonus); the search then never touches the
+        live model, which trains meanwhile. No packed forests (no experience yet) plans on
+        the untrained model's answer, stay in place, plus the bonus.
         """
-        self._snapshot = packed
+        self._snapshot = form
         self._snapshot_mode = True
         self.plan_on_new_model()
 
@@ -938,8 +955,12 @@ class UCT(Planner):
         """Store the model's prediction for the prediction row ``row`` and ``action``."""
         n = self._n_features
         state = self._preds.keys[row, :n].copy()
-        if self._snapshot_mode:  # no model published yet (never the live one: it trains)
+        if self._snapshot_mode:  # an untrained model's answer (never the live one: it trains)
             prediction = unknown_prediction(state)
+            if self._snapshot is not None and self._snapshot[1].mode != NO_BONUS:
+                reward, terminal = bonus_reward(self._snapshot[1], state, action,
+                                                prediction.reward, 0.0, 0.0, False)
+                prediction = replace(prediction, reward=reward, terminal=terminal)
         elif self.history:
             past = tuple(int(h) for h in self._preds.keys[row, n:] if h >= 0)
             prediction = self.model.query(state, action, past)
@@ -954,16 +975,13 @@ class UCT(Planner):
                float(prediction.terminal), c)
 
     def _run(self, root_x: np.ndarray, root_h: np.ndarray, target: int) -> None:
-        if self._snapshot_mode:
-            use_packed = self._snapshot is not None
-            packed = self._snapshot if use_packed else _stand_in_pack()
-        else:
-            model = self.model
-            use_packed = isinstance(model, FactoredModel) and model.reward_forest.n_examples > 0
-            packed = model.packed if use_packed else _stand_in_pack()
+        form = self._snapshot if self._snapshot_mode else packed_form(self.model)
+        packed, bonus = (None, NO_EXPLORATION) if form is None else form
+        use_packed = packed is not None
+        packed = packed if use_packed else _stand_in_pack()
         c = self._counters[0]
         while True:
-            status = _search(packed, use_packed, self._cfg, self._values, self._preds,
+            status = _search(packed, bonus, use_packed, self._cfg, self._values, self._preds,
                              self._path, self._counters, root_x, root_h, target,
                              self._rng_state)
             if status == _DONE:

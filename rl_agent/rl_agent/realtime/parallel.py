@@ -9,10 +9,12 @@ The paper's RTMBA architecture (section 3.1). Three threads share lock-guarded s
   of rollouts (``chunk_seconds``), and then only if no chunk has finished from the new
   root by the deadline (at once in the immediate mode).
 - model learning: takes every queued experience, trains the model, and publishes the
-  result for the planner by reference swap: a :class:`FactoredModel` publishes its packed
-  forests (a :class:`~rl_agent.models.packed.PackedModel` plus its generation, read-only
-  arrays: a later update packs new arrays, reusing the pieces of unchanged trees, and
-  never writes into a published one), so the planner never waits on training and never
+  result for the planner by reference swap: a :class:`FactoredModel`, bare or in an
+  exploration wrapper, publishes its packed forests (a
+  :class:`~rl_agent.models.packed.PackedModel` plus its generation, read-only arrays: a
+  later update packs new arrays, reusing the pieces of unchanged trees, and never writes
+  into a published one) with the wrapper's bonus arrays (likewise rebuilt, never
+  changed), so the planner never waits on training and never
   sees a half-built model; any other model is updated under the model lock, which the
   planner holds while it asks that model.
 - planning: runs UCT rollouts from the latest root against the latest published model,
@@ -49,7 +51,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from rl_agent.models.factored import FactoredModel
+from rl_agent.models.exploration import packed_form, packs
 from rl_agent.models.model import Change, Model
 from rl_agent.planners.uct import UCT
 from rl_agent.realtime.workers import Worker, WorkerError
@@ -96,7 +98,7 @@ class RealTimePlanner:
             action waits for the model to train on every queued experience, then for
             exactly this many rollouts from its state.
         histories: the model takes the past actions with each experience (a model with a
-            history); a :class:`FactoredModel` always gets them.
+            history); a :class:`FactoredModel`, bare or wrapped, always gets them.
         chunk_seconds: planning time between two looks at the root and the model (the
             acting thread waits at most about this long for the search tables).
         nice: added to the planning thread's niceness on Linux (capped at 19; 0: none;
@@ -133,7 +135,7 @@ class RealTimePlanner:
         self.chunk_seconds = float(chunk_seconds)
         self.nice = int(nice)
         self.clock = clock
-        self._packs = isinstance(model, FactoredModel)
+        self._packs = packs(model)
         self._model_lock = threading.Lock()
         self._search_lock = threading.Lock()
         self._state_lock = threading.Lock()
@@ -154,7 +156,7 @@ class RealTimePlanner:
         self._update_seconds: deque[float] = deque(maxlen=UPDATE_HISTORY)
         self._learner_cpu = 0.0
         if self._packs:  # plan on what the model knows now (None: nothing yet)
-            self._published = model.packed if model.reward_forest.n_examples else None
+            self._published = packed_form(model)
             self.planner.plan_on_packed(self._published)
         self._taken = self._published
         self._workers = (
@@ -288,8 +290,8 @@ class RealTimePlanner:
             histories = [h for _, h in batch]
             if self._packs:
                 changed = self.model.update(experiences, histories) & Change.OUTCOMES
-                packed = self.model.packed if changed else None
-            else:  # another model (an exploration wrapper, R-MAX) takes histories if it has one
+                packed = packed_form(self.model) if changed else None
+            else:  # another model (R-MAX, a wrapper of it) takes histories if it has one
                 with self._model_lock:
                     result = (self.model.update(experiences, histories) if self.histories
                               else self.model.update(experiences))
