@@ -5,7 +5,8 @@ so that each update and search can be timed on its own; the car tasks on the rel
 planning grid, as the experiment runner builds it) runs ``--warmup-steps`` steps in
 the experiment runner's loop with a fixed rollout budget, timing every model update:
 - train: ``model.update`` (the forests learn the experience);
-- publish: re-packing the forests for compiled queries (``model.packed``);
+- publish: re-packing the forests for compiled queries (``packed_form``: the pack and
+  an exploration wrapper's bonus arrays);
 - re-validate: the planner's ``plan_on_new_model`` after a reported change;
 and counting the steps on which the model reported a change against those on which a
 prediction on a probe set of visited (state, action) pairs really changed. Then, at that
@@ -13,6 +14,7 @@ fixed model, it times ``--rollouts`` rollouts from the current state with the pr
 clock and prints rollouts and rollout steps per planner CPU-second, the mean rollout
 depth, the nodes, model queries per rollout step and the prediction cache's hit rate.
 
+``--explore MODE`` (with ``--n``, ``--v``) plans on the exploration wrapper of that mode.
 With ``--rss-steps N`` every domain also runs N steps of texplore with its defaults (the
 real-time ``paralleluct``, 10 actions per second, as the release) in a fresh process, printing
 the node count and RSS every 250 steps and the process's peak RSS; ``--mcar-episodes E``
@@ -34,6 +36,7 @@ import time
 
 import numpy as np
 
+from rl_agent.models.exploration import packed_form
 from rl_agent.models.model import Change
 from rl_env.registry import spec
 from rl_experiment import resolve
@@ -98,7 +101,7 @@ class UpdateTimer:
         start = time.process_time()
         changed = self._update(experiences, histories)
         middle = time.process_time()
-        self.model.packed  # noqa: B018 (re-pack now, to time it)
+        packed_form(self.model)  # re-pack (and rebuild a wrapper's bonus) now, to time it
         end = time.process_time()
         self.train_ms.append(1e3 * (middle - start))
         self.publish_ms.append(1e3 * (end - middle))
@@ -129,6 +132,8 @@ def fmt_ms(values: list[float]) -> str:
 def speed(name: str, args: argparse.Namespace) -> dict:
     """Warm texplore up on ``name``, then time fixed rollouts at the fixed model."""
     options = {"rollouts": args.warmup_rollouts, "planner": "uct"}
+    if args.explore != "greedy":  # the exploration wrapper, its bonus n and v
+        options.update(explore=args.explore, n=args.n, v=args.v)
     env, agent = build(resolve("texplore", name, options), args.seed)
     agent.seed_with(env.seed_experiences())
     timer = UpdateTimer(agent, args.probes, args.seed)
@@ -224,6 +229,13 @@ def main() -> None:
                         help="episodes of Mountain Car with the defaults for memory "
                              "(default: 0, skipped)")
     parser.add_argument("--seed", type=int, default=0, help="env seed; agent seed + 1")
+    parser.add_argument("--explore", default="greedy",
+                        help="texplore's exploration mode for the speed table (default: "
+                             "greedy, no wrapper); with --n and --v for the bonus modes")
+    parser.add_argument("--n", type=float, default=0.0,
+                        help="novelty / unvisited bonus of --explore (default: 0)")
+    parser.add_argument("--v", type=float, default=0.0,
+                        help="variance bonus of --explore variancenovelty (default: 0)")
     parser.add_argument("--memory-child", nargs=3, metavar=("DOMAIN", "COUNT", "EPISODES"),
                         help=argparse.SUPPRESS)
     args = parser.parse_args()
@@ -231,7 +243,8 @@ def main() -> None:
         name, count, episodic = args.memory_child
         memory_run(name, int(count), episodic == "1", args.seed)
         return
-    print(f"# load: {open('/proc/loadavg').read().split()[:3]}")
+    print(f"# load: {open('/proc/loadavg').read().split()[:3]}; explore {args.explore}"
+          f" (n {args.n}, v {args.v})")
     print("| domain | rollouts/CPU-s | rollout steps/CPU-s | depth | nodes | queries/step "
           "| cache hits | train ms | publish ms | re-validate ms | update mean ms "
           "| changed reported | prediction changed |")

@@ -164,8 +164,8 @@ class ModelBasedAgent(Agent):
 
     Raises:
         ValueError: for unknown names or incompatible options (R-MAX with a history but
-            not ``mbs``, a history with a planner other than the UCTs or MBS, MBS without one,
-            an exploration bonus with a history and a parallel planner).
+            not ``mbs``, a history with a planner other than the UCTs or MBS, MBS without
+            one).
     """
 
     def __init__(
