@@ -332,7 +332,8 @@ class ExplorationModel(Model):
     def novelty(self, state: np.ndarray | StateKey, action: int) -> float:
         """Return the normalised distance, in [0, 1], from ``state`` to the visited states.
 
-        Only states visited with ``action`` count (recorded in ``variancenovelty`` mode).
+        Only states visited with ``action`` count; they are recorded in ``variancenovelty``
+        mode only (every pair has novelty 1 in the other modes).
         """
         return float(novelty_of(self.bonus, np.array(self._key(state)), int(action)))
 
