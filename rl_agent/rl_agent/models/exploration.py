@@ -185,6 +185,19 @@ def bonus_reward(  # pragma: no cover (compiled)
     return reward, terminal
 
 
+def with_bonus(bonus: Bonus, state: np.ndarray, action: int, pred: Prediction) -> Prediction:
+    """Return ``pred`` (a prediction for ``(state, action)``) with ``bonus`` added.
+
+    A fresh prediction: ``pred`` itself is returned unchanged when there is no bonus.
+    """
+    if bonus.mode == NO_BONUS:
+        return pred
+    reward, terminal = bonus_reward(bonus, np.asarray(state, dtype=np.float64), int(action),
+                                    float(pred.reward), float(pred.terminal),
+                                    float(pred.confidence), bool(pred.known))
+    return replace(pred, reward=reward, terminal=terminal)
+
+
 class ExplorationModel(Model):
     """Wraps a model and changes its predictions' rewards to drive exploration.
 
@@ -322,12 +335,7 @@ class ExplorationModel(Model):
             pred = self.model.query(x, action, history)
         else:
             pred = self.model.query(x, action)
-        if _CODES.get(self.mode, NO_BONUS) == NO_BONUS:
-            return pred
-        reward, terminal = bonus_reward(self.bonus, x, int(action), float(pred.reward),
-                                        float(pred.terminal), float(pred.confidence),
-                                        bool(pred.known))
-        return replace(pred, reward=reward, terminal=terminal)
+        return with_bonus(self.bonus, x, action, pred)
 
     def novelty(self, state: np.ndarray | StateKey, action: int) -> float:
         """Return the normalised distance, in [0, 1], from ``state`` to the visited states.
@@ -425,9 +433,3 @@ def packed_form(model: Model) -> tuple[PackedModel | None, Bonus] | None:
     if not isinstance(inner, FactoredModel):
         return None
     return (inner.packed if inner.reward_forest.n_examples else None), bonus
-
-
-def packs(model: Model) -> bool:
-    """Return True if :func:`packed_form` gives ``model``'s packed form once it is trained."""
-    inner = model.model if isinstance(model, ExplorationModel) else model
-    return isinstance(inner, FactoredModel)

@@ -45,7 +45,7 @@ from __future__ import annotations
 import functools
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from typing import NamedTuple
 
 import numba
@@ -58,6 +58,7 @@ from rl_agent.models.exploration import (
     Bonus,
     bonus_reward,
     packed_form,
+    with_bonus,
 )
 from rl_agent.models.factored import FactoredModel
 from rl_agent.models.model import Model, unknown_prediction
@@ -957,10 +958,8 @@ class UCT(Planner):
         state = self._preds.keys[row, :n].copy()
         if self._snapshot_mode:  # an untrained model's answer (never the live one: it trains)
             prediction = unknown_prediction(state)
-            if self._snapshot is not None and self._snapshot[1].mode != NO_BONUS:
-                reward, terminal = bonus_reward(self._snapshot[1], state, action,
-                                                prediction.reward, 0.0, 0.0, False)
-                prediction = replace(prediction, reward=reward, terminal=terminal)
+            if self._snapshot is not None:
+                prediction = with_bonus(self._snapshot[1], state, action, prediction)
         elif self.history:
             past = tuple(int(h) for h in self._preds.keys[row, n:] if h >= 0)
             prediction = self.model.query(state, action, past)

@@ -51,7 +51,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from rl_agent.models.exploration import packed_form, packs
+from rl_agent.models.exploration import packed_form
 from rl_agent.models.model import Change, Model
 from rl_agent.planners.uct import UCT
 from rl_agent.realtime.workers import Worker, WorkerError
@@ -135,7 +135,6 @@ class RealTimePlanner:
         self.chunk_seconds = float(chunk_seconds)
         self.nice = int(nice)
         self.clock = clock
-        self._packs = packs(model)
         self._model_lock = threading.Lock()
         self._search_lock = threading.Lock()
         self._state_lock = threading.Lock()
@@ -147,7 +146,10 @@ class RealTimePlanner:
         self._progress = threading.Condition(self._state_lock)
         self._root_set = threading.Event()
         self._training = False
-        self._published: object = None
+        #: what the planner plans on: a packed form (a model that packs), else a token
+        #: replaced at each change
+        self._published: object = packed_form(model)
+        self._packs = self._published is not None
         self._rollouts = 0
         self._plan_seconds = 0.0
         self._planner_cpu = 0.0
@@ -155,8 +157,7 @@ class RealTimePlanner:
         self._changes = 0
         self._update_seconds: deque[float] = deque(maxlen=UPDATE_HISTORY)
         self._learner_cpu = 0.0
-        if self._packs:  # plan on what the model knows now (None: nothing yet)
-            self._published = packed_form(model)
+        if self._packs:  # plan on what the model knows now
             self.planner.plan_on_packed(self._published)
         self._taken = self._published
         self._workers = (
