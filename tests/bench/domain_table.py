@@ -8,6 +8,8 @@ machine), as a child process writing its usual run directory (one CSV per seed,
 the goal's figure and whether it is met, the first episode at which each seed reaches the
 goal's level, the mean of the goal's window with its 95% t-interval over seeds, wall
 seconds per step (the trials' own clocks), and the peak RSS of the run's largest process.
+``--rollouts R`` runs the rows with a smaller budget (their goals allow any budget up to the
+row's), into run directories ``ROW-rR``.
 ``--report DIR`` re-reads the run directories under DIR without running anything. Prints
 figures only; asserts nothing.
 
@@ -25,7 +27,7 @@ import subprocess
 import sys
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -224,6 +226,9 @@ def main() -> None:
     parser.add_argument("--config", action="store_true",
                         help="run each row with its config file rl_agent/config/ROW.yaml "
                         "(rows without one are skipped); run directories ROW-config")
+    parser.add_argument("--rollouts", type=int, metavar="R",
+                        help="a smaller fixed rollout budget per action than the rows' own "
+                        "(the goals allow any budget up to it); run directories ROW-rR")
     parser.add_argument("--report", type=Path, metavar="DIR",
                         help="only read the rows' run directories under DIR and print")
     args = parser.parse_args()
@@ -233,16 +238,24 @@ def main() -> None:
         parser.error(str(exc))
     base = args.report or args.out
     names = [n for n in args.rows if ROWS[n].has_config or not args.config]
+    rows = {n: ROWS[n] for n in names}
     suffix = "-config" if args.config else ""
+    variant = "config" if args.config else "defaults"
+    if args.rollouts is not None:
+        largest = min((row.rollouts for row in rows.values()), default=0)
+        if not 1 <= args.rollouts <= largest:
+            parser.error(f"--rollouts must be 1 to {largest} (the smallest budget of the rows)")
+        rows = {n: replace(row, rollouts=args.rollouts) for n, row in rows.items()}
+        suffix += f"-r{args.rollouts}"
+        variant += f", {args.rollouts} rollouts"
     if not args.report:
         for name in names:
             target = base / f"{name}{suffix}"
             if target.exists() and any(target.iterdir()):
                 parser.error(f"{target} exists and is not empty (use --report to read it)")
         for name in names:
-            run_row(ROWS[name], args.seeds, base / f"{name}{suffix}", args.workers, args.config)
-    print_table([summarize(ROWS[name], base / f"{name}{suffix}") for name in names],
-                "config" if args.config else "defaults")
+            run_row(rows[name], args.seeds, base / f"{name}{suffix}", args.workers, args.config)
+    print_table([summarize(rows[name], base / f"{name}{suffix}") for name in names], variant)
 
 
 if __name__ == "__main__":
