@@ -9,7 +9,8 @@ the goal's figure and whether it is met, the first episode at which each seed re
 goal's level, the mean of the goal's window with its 95% t-interval over seeds, wall
 seconds per step (the trials' own clocks), and the peak RSS of the run's largest process.
 ``--rollouts R`` runs the rows with a smaller budget (their goals allow any budget up to the
-row's), into run directories ``ROW-rR``.
+row's), into run directories ``ROW-rR``; ``--rollouts 0`` with the release's real-time
+default instead (planning for 1 / actrate seconds per action), into ``ROW-realtime``.
 ``--report DIR`` re-reads the run directories under DIR without running anything. Prints
 figures only; asserts nothing.
 
@@ -228,7 +229,10 @@ def main() -> None:
                         "(rows without one are skipped); run directories ROW-config")
     parser.add_argument("--rollouts", type=int, metavar="R",
                         help="a smaller fixed rollout budget per action than the rows' own "
-                        "(the goals allow any budget up to it); run directories ROW-rR")
+                        "(the goals allow any budget up to it); run directories ROW-rR. 0: "
+                        "the release's real-time default instead (1 / actrate seconds of "
+                        "planning per action, so the figures depend on the machine's load); "
+                        "run directories ROW-realtime")
     parser.add_argument("--report", type=Path, metavar="DIR",
                         help="only read the rows' run directories under DIR and print")
     args = parser.parse_args()
@@ -243,11 +247,11 @@ def main() -> None:
     variant = "config" if args.config else "defaults"
     if args.rollouts is not None:
         largest = min((row.rollouts for row in rows.values()), default=0)
-        if not 1 <= args.rollouts <= largest:
-            parser.error(f"--rollouts must be 1 to {largest} (the smallest budget of the rows)")
+        if not 0 <= args.rollouts <= largest:
+            parser.error(f"--rollouts must be 0 to {largest} (the smallest budget of the rows)")
         rows = {n: replace(row, rollouts=args.rollouts) for n, row in rows.items()}
-        suffix += f"-r{args.rollouts}"
-        variant += f", {args.rollouts} rollouts"
+        suffix += f"-r{args.rollouts}" if args.rollouts else "-realtime"
+        variant += f", {args.rollouts} rollouts" if args.rollouts else ", real time"
     if not args.report:
         for name in names:
             target = base / f"{name}{suffix}"
