@@ -1,5 +1,7 @@
 import dataclasses
 import itertools
+import threading
+import time
 
 import numpy as np
 import pytest
@@ -198,6 +200,24 @@ def test_rollout_cap_and_time_budget_respected():
     uct.best_action(np.array([0.0]))
     assert uct.last_rollouts == 3
     assert uct.stats.rollouts == 7
+
+
+def test_an_interrupt_from_another_thread_ends_the_search_after_its_rollout():
+    uct = planner(Chain(noisy=True), 10)
+    uct.best_action(np.array([0.0]))  # compiles; the predictions are cached
+    search = threading.Thread(target=uct.search, args=(np.array([0.0]), (), 10**12),
+                              daemon=True)
+    search.start()
+    time.sleep(0.2)
+    uct.set_interrupted(True)
+    search.join(60)  # without the interrupt: hours
+    assert not search.is_alive()
+    assert 0 < uct.last_rollouts < 10**12
+    uct.search(np.array([0.0]), (), 5)  # while interrupted a new search runs none
+    assert uct.last_rollouts == 0
+    uct.set_interrupted(False)
+    uct.search(np.array([0.0]), (), 5)
+    assert uct.last_rollouts == 5
 
 
 def test_stats_count_the_search():

@@ -101,6 +101,7 @@ COUNTERS = np.dtype([
     ("steps", np.int64),        # simulated transitions
     ("queries", np.int64),      # predictions asked of the model (cache misses)
     ("evictions", np.int64),
+    ("interrupted", np.int64),  # set from another thread: return after the rollout under way
 ])
 
 
@@ -438,6 +439,8 @@ def _search(model, bonus, use_packed, cfg, values, preds, path, counters, root_x
             target, rng):
     """Run rollouts from the root until ``counters[0].rollouts`` reaches ``target``.
 
+    Also ``_DONE`` (early) at the end of a rollout while ``counters[0].interrupted`` is set.
+
     Returns why it stopped: ``_DONE``; ``_FULL_TABLE`` (a table has no free row for the
     state reached); ``_FULL_POOL`` (the pool cannot take a prediction of ``need_pool``
     outcomes); ``_NEED`` (no packed model to ask for the prediction of ``(need_row,
@@ -458,7 +461,7 @@ def _search(model, bonus, use_packed, cfg, values, preds, path, counters, root_x
     x_in = np.zeros(n_feat + (k + 1) * n_act)
     while True:
         if c.active == 0:
-            if c.rollouts >= target:
+            if c.rollouts >= target or c.interrupted:
                 return _DONE
             c.clock += 1
             x[:] = root_x
@@ -715,7 +718,7 @@ class UCT(Planner):
         else:
             start = self.clock()
             chunk = 1
-            while c["rollouts"] < self.max_rollouts:
+            while c["rollouts"] < self.max_rollouts and not c["interrupted"]:
                 done = int(c["rollouts"])
                 self._run(root_x, root_h, min(self.max_rollouts, done + chunk))
                 elapsed = self.clock() - start
@@ -737,6 +740,15 @@ class UCT(Planner):
         root_x, root_h = self._begin(state, history)
         self._run(root_x, root_h, rollouts)
         self.last_rollouts = int(self._counters[0]["rollouts"])
+
+    def set_interrupted(self, on: bool) -> None:
+        """Stop searches after their rollout under way while ``on`` (a new one runs none).
+
+        For another thread than the searching one (:meth:`search`, :meth:`best_action`): the
+        real-time planner's acting thread stops a chunk of rollouts that outlasts an
+        action's deadline, then turns it off once it holds the search.
+        """
+        self._counters[0]["interrupted"] = int(on)
 
     def greedy_action(self, state: np.ndarray, history: Sequence[int] = ()) -> int:
         """Return argmax Q of ``state``'s node (ties at random), searching nothing.

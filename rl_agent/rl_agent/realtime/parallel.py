@@ -5,9 +5,10 @@ The paper's RTMBA architecture (section 3.1). Three threads share lock-guarded s
 - acting (the caller: the agent node's callback or the runner's loop): :meth:`submit`
   queues each experience for the model and returns at once; :meth:`act` moves the
   planning root to the new state and returns the greedy action of the search at its
-  deadline. It never waits on learning; on planning only for the end of one short chunk
-  of rollouts (``chunk_seconds``), and then only if no chunk has finished from the new
-  root by the deadline (at once in the immediate mode).
+  deadline. It never waits on learning; on planning only for the end of one rollout:
+  if no chunk of rollouts (``chunk_seconds``) has finished from the new root by the
+  deadline (at once in the immediate mode), it interrupts the chunk under way
+  (:meth:`UCT.set_interrupted`), which ends with its rollout under way.
 - model learning: takes every queued experience, trains the model, and publishes the
   result for the planner by reference swap: a :class:`FactoredModel`, bare or in an
   exploration wrapper, publishes its packed forests (a
@@ -100,7 +101,7 @@ class RealTimePlanner:
         histories: the model takes the past actions with each experience (a model with a
             history); a :class:`FactoredModel`, bare or wrapped, always gets them.
         chunk_seconds: planning time between two looks at the root and the model (the
-            acting thread waits at most about this long for the search tables).
+            acting thread interrupts a longer chunk, and waits for its rollout under way).
         nice: added to the planning thread's niceness on Linux (capped at 19; 0: none;
             elsewhere ignored, where a priority is not per thread).
         clock: the monotonic clock of the deadlines.
@@ -212,7 +213,10 @@ class RealTimePlanner:
                 best = self._best
             if best is not None and best[0] is root:
                 return best[1]  # the planner's choice after its last chunk: no wait
+        if not self.rollouts:  # a chunk under way ends with its rollout under way
+            self.planner.set_interrupted(True)
         with self._search_lock:
+            self.planner.set_interrupted(False)
             return self.planner.greedy_action(*root)
 
     def check(self) -> None:
@@ -256,14 +260,19 @@ class RealTimePlanner:
     def close(self, timeout: float = 120.0) -> None:
         """Stop and join both threads (idempotent).
 
-        A model update or a chunk of rollouts under way finishes first (the first run of
-        the compiled code compiles it, which can take tens of seconds).
+        A model update under way finishes first, and a chunk of rollouts is interrupted
+        after its rollout under way (the first run of the compiled code compiles it, which
+        can take tens of seconds).
 
         Raises:
             RuntimeError: if a thread did not end within ``timeout`` seconds.
         """
-        for worker in self._workers:
-            worker.stop(timeout)
+        self.planner.set_interrupted(True)
+        try:
+            for worker in self._workers:
+                worker.stop(timeout)
+        finally:
+            self.planner.set_interrupted(False)
         with self._progress:
             self._progress.notify_all()
 
@@ -327,6 +336,9 @@ class RealTimePlanner:
                 self._root_set.wait(0.05)
                 continue
             with self._search_lock:
+                with self._state_lock:
+                    if self._root is not root:  # moved while this thread waited for the lock
+                        continue
                 if published is not self._taken:
                     self._taken = published
                     if self._packs:
@@ -354,8 +366,10 @@ class RealTimePlanner:
                 self._rollouts += done
                 self._plan_seconds += elapsed
                 self._planner_cpu = time.thread_time() - cpu0
-            # aim each chunk at chunk_seconds
-            if elapsed < self.chunk_seconds / 2:
+            # aim each chunk at chunk_seconds: double it while chunks are short; after a
+            # long one, or one the acting thread interrupted, size it by the rate just seen
+            if done < left or elapsed > self.chunk_seconds:
+                rate = done / max(elapsed, 1e-9)
+                chunk = max(1, min(chunk // 2, int(rate * self.chunk_seconds)))
+            elif elapsed < self.chunk_seconds / 2:
                 chunk = min(2 * chunk, 1 << 16)
-            elif elapsed > self.chunk_seconds and chunk > 1:
-                chunk //= 2
