@@ -203,14 +203,17 @@ class StallingUCT(UCT):
 class HugeChunkUCT(UCT):
     """A UCT whose every chunk from state 1 asks for 10**12 rollouts (hours of search).
 
-    ``done``: the rollouts run from each state so far.
+    ``started``: the states chunks were started from; ``done``: the rollouts run from each
+    state, once its chunks returned.
     """
 
     def __init__(self, *args, **kwargs):
         super().__init__(*args, **kwargs)
+        self.started = set()
         self.done = {}
 
     def search(self, state, history, rollouts):
+        self.started.add(state[0])
         super().search(state, history, 10**12 if state[0] == 1.0 else rollouts)
         self.done[state[0]] = self.done.get(state[0], 0) + self.last_rollouts
 
@@ -268,20 +271,27 @@ def test_the_deadline_does_not_wait_for_a_chunk_under_way():
 @pytest.mark.parametrize("wait", [True, False])
 def test_an_action_interrupts_a_chunk_that_outlasts_its_deadline(wait):
     rt = realtime(FactoredModel(CHAIN, seed=1), HugeChunkUCT, period=0.2, wait=wait)
+
+    def act_at(s):
+        acting = threading.Thread(
+            target=rt.act, args=(np.array([s]), (), time.perf_counter()), daemon=True)
+        acting.start()
+        acting.join(30)  # a chunk from 1 alone would run for hours
+        assert not acting.is_alive(), f"the action at {s} waited for the chunk"
+
+    def wait_for(condition):
+        deadline = time.perf_counter() + 30
+        while not condition() and time.perf_counter() < deadline:
+            time.sleep(0.01)
+        return condition()
+
     try:
         rt.act(np.array([0.0]), (), time.perf_counter())  # compiles; then plans from 0
-        for s in (1.0, 2.0):
-            time.sleep(0.3)  # the planner runs its chunks from the last state
-            acting = threading.Thread(
-                target=rt.act, args=(np.array([s]), (), time.perf_counter()), daemon=True)
-            acting.start()
-            acting.join(30)  # a chunk from 1 alone would run for hours
-            assert not acting.is_alive(), f"the action at {s} waited for the chunk"
-        deadline = time.perf_counter() + 30
-        while not rt.planner.done.get(2.0) and time.perf_counter() < deadline:
-            time.sleep(0.01)
-        assert rt.planner.done.get(2.0), "the planner did not plan on after an interrupt"
-        assert rt.planner.done[1.0] > 0  # a chunk from 1 ran, and was interrupted
+        act_at(1.0)
+        assert wait_for(lambda: 1.0 in rt.planner.started)  # a chunk from 1 is under way
+        act_at(2.0)
+        assert wait_for(lambda: rt.planner.done.get(2.0)), "no planning after an interrupt"
+        assert 1.0 in rt.planner.done  # the chunk from 1 returned: it was interrupted
     finally:
         rt.close()  # interrupts the chunk under way too
 
