@@ -167,19 +167,67 @@ def test_same_seed_same_tree():
         np.testing.assert_array_equal(u, v)
 
 
-def test_partial_and_full_rebuilds_identical_without_randomness():
-    # With feat_pct = 0 and tie_margin = 0 a build is a deterministic function of the
-    # examples, so a reused subtree equals the one a full rebuild would grow.
-    X, _, y = noisy_task(500, np.random.default_rng(5), noise=0.3)
-    partial = C45Tree(4, seed=0, tie_margin=0.0)
-    full = C45Tree(4, seed=1, tie_margin=0.0, partial_rebuild=False)
+def subtree(tree, node):
+    """The subtree of ``node`` as a nested tuple of tests and leaf distributions."""
+    t = tree.tree
+    if t.feature[node] < 0:
+        j = t.leaf[node]
+        lo, hi = t.start[j], t.start[j + 1]
+        return (int(t.leaf_n[j]), t.values[lo:hi].tolist(), t.counts[lo:hi].tolist())
+    return (int(t.feature[node]), float(t.threshold[node]), int(t.equal[node]),
+            subtree(tree, t.left[node]), subtree(tree, t.right[node]))
+
+
+def goes_left(t, node, x):
+    value = x[t.feature[node]]
+    return value == t.threshold[node] if t.equal[node] else value <= t.threshold[node]
+
+
+@pytest.mark.parametrize("feat_pct", [0.0, 0.2])
+def test_rebuild_keeps_the_subtrees_off_the_mispredicted_path(feat_pct):
+    # The release's rule: a rebuild walks the new example's path; while a node's split
+    # stays, the child off the path is kept as it was, with the examples it absorbed
+    # (a rebuild of everything re-split such children).
+    X, _, y = noisy_task(600, np.random.default_rng(5), noise=0.3)
+    tree = C45Tree(4, seed=0, feat_pct=feat_pct)
+    kept = 0
     for x, target in zip(X, y, strict=True):
-        partial.add(x, target)
-        full.add(x, target)
-        for u, v in zip(arrays(partial), arrays(full), strict=True):
-            np.testing.assert_array_equal(u, v)
-    assert partial.rebuilds == full.rebuilds > 50
-    assert partial.split_searches < 0.7 * full.split_searches
+        before = tree.tree
+        rebuilds = tree.rebuilds
+        tree.add(x, target)
+        if tree.rebuilds == rebuilds or before.n_nodes == 1:
+            continue
+        old = C45Tree.__new__(C45Tree)
+        old.tree = before
+        a = b = 0
+        while before.feature[a] >= 0 and tree.tree.feature[b] >= 0 and (
+            before.feature[a], before.threshold[a], before.equal[a]
+        ) == (tree.tree.feature[b], tree.tree.threshold[b], tree.tree.equal[b]):
+            if goes_left(before, a, x):
+                assert subtree(old, before.right[a]) == subtree(tree, tree.tree.right[b])
+                a, b = before.left[a], tree.tree.left[b]
+            else:
+                assert subtree(old, before.left[a]) == subtree(tree, tree.tree.left[b])
+                a, b = before.right[a], tree.tree.right[b]
+            kept += 1
+    assert kept > 200
+
+
+def test_path_rebuilds_learn_as_well_as_full_rebuilds_and_search_less():
+    rng = np.random.default_rng(5)
+    X, _, y = noisy_task(800, rng, noise=0.3)
+    X_test, clean_test, _ = noisy_task(2000, rng)
+    accuracy, searches = {}, {}
+    for partial in (True, False):
+        trees = [C45Tree(4, seed=s, feat_pct=0.2, partial_rebuild=partial) for s in range(3)]
+        for tree in trees:
+            for x, target in zip(X, y, strict=True):
+                tree.add(x, target)
+        accuracy[partial] = np.mean([np.mean(predict_mode(t, X_test) == clean_test)
+                                     for t in trees])
+        searches[partial] = sum(t.split_searches for t in trees)
+    assert accuracy[True] > accuracy[False] - 0.03
+    assert searches[True] < 0.3 * searches[False]
 
 
 def test_accuracy_close_to_sklearn():
@@ -419,3 +467,29 @@ print(hwm() - before)
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          check=True, timeout=600)
     assert float(out.stdout) < 100  # MB
+
+
+def test_outputs_within_the_resolution_are_one_class():
+    # A continuous output (Mountain Car's velocity change): without a resolution every
+    # example is a class of its own that no leaf predicts, and nearly every one rebuilds.
+    rng = np.random.default_rng(3)
+    X = np.column_stack([rng.uniform(-1.2, 0.6, 1500), rng.uniform(-0.07, 0.07, 1500),
+                         rng.integers(0, 3, 1500)])
+    y = 0.001 * (X[:, 2] - 1) - 0.0025 * np.cos(3 * X[:, 0])
+    exact = C45Tree(3, seed=0)
+    coarse = C45Tree(3, seed=0, resolution=0.0005)
+    for x, target in zip(X, y, strict=True):
+        exact.add(x, target)
+        coarse.add(x, target)
+    assert exact.rebuilds > 0.9 * len(X)
+    assert coarse.rebuilds < 0.5 * exact.rebuilds
+    outputs = np.unique(coarse.tree.values)
+    assert np.diff(outputs).min() > 0.00025  # classes are half a resolution apart at least
+    for x, target in zip(X[:200], y[:200], strict=True):  # every output is a seen value ...
+        values, _ = coarse.predict(x)
+        assert np.isin(values, y).all()
+    snapped = coarse.data.y  # ... and each example's is its class's, within half of it
+    assert np.abs(snapped - y).max() <= 0.00025 + 1e-12
+    assert np.unique(snapped).size < 0.1 * len(y)
+    with pytest.raises(ValueError, match="resolution"):
+        C45Tree(3, resolution=-1.0)

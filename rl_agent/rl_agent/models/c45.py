@@ -2,18 +2,25 @@
 
 The tree is trained incrementally. The first example builds it; afterwards each new example
 is routed to its leaf and, if fewer than 75% of that leaf's outputs equal the new one, the
-whole tree is rebuilt over all examples seen so far; otherwise only that leaf's counts grow.
-A rebuild starts at the root and keeps every node whose best split is still the same,
-searching again only below the children that received new examples since they were built.
+tree is rebuilt for it; otherwise only that leaf's counts grow. A rebuild, as the
+release's, walks the new example's path from the root: a node whose best split is still
+the same keeps it and the child off the path as it is (absorbed examples included); below
+the first node whose best split changed, the subtree is built anew from its examples. An
+update so costs the path's split searches plus that subtree, not the whole tree.
 
 Splits test one input: ``x <= v`` or ``x == v`` for every value ``v`` seen at the node
 except the largest one. The criterion is the gain ratio (natural-log entropies); a node
 becomes a leaf when its outputs are all equal or no split reaches a gain ratio of 1e-4. A
 leaf predicts the empirical frequencies of the outputs that reached it.
 
-All building runs in numba-compiled functions over flat arrays (no per-node objects). Their
-randomness (skipped candidates, tie breaks) comes from a small splitmix64 stream seeded from
-the learner's numpy generator at every build.
+All building runs in numba-compiled functions over flat arrays (no per-node objects).
+Which candidates a node skips (``feat_pct``) is a hash of the tree's salt, the node's path
+from the root and the candidate, fixed for the tree's life: the same node over the same
+examples finds the same split at every rebuild, so a rebuild keeps what one new example
+does not change (a redraw at every build changed the best split of some node on most
+rebuilds, and all below it was searched again). A rebuild also keeps a node's split when
+it ties with the best one. Tie breaks come from a small splitmix64 stream seeded from the
+learner's numpy generator at every build.
 """
 
 from __future__ import annotations
@@ -28,8 +35,27 @@ from rl_agent.models.learner import TreeLearner
 from rl_common.seeding import SeedLike
 
 #: Build modes of a node during a rebuild: search from scratch, search but reuse the old
-#: split and untouched subtrees when the best split is unchanged, copy the old subtree.
+#: split and untouched subtrees when the best split is unchanged, copy the old subtree
+#: (its nodes and leaves, without looking at its examples).
 _FULL, _CHECK, _KEEP = 0, 1, 2
+
+
+class OldTree(NamedTuple):
+    """The tree a rebuild reuses (:class:`~rl_agent.models.flat_tree.FlatTree`'s arrays).
+
+    ``value_ids`` holds the leaves' outputs as class ids of the rebuild's numbering.
+    """
+
+    feature: np.ndarray
+    threshold: np.ndarray
+    equal: np.ndarray
+    left: np.ndarray
+    right: np.ndarray
+    leaf: np.ndarray
+    leaf_n: np.ndarray
+    start: np.ndarray
+    value_ids: np.ndarray
+    counts: np.ndarray
 
 
 class DiscreteTreeLearner(TreeLearner):
@@ -79,9 +105,14 @@ class C45Tree(DiscreteTreeLearner):
         equal_splits: also try ``x == v`` tests (the release: always on).
         error_threshold: rebuild when the new output's frequency in its leaf is below this
             (0.75).
-        partial_rebuild: reuse unchanged splits and subtrees on rebuilds (the release's
-            behaviour); False rebuilds the whole tree every time. With ``feat_pct=0`` and
-            ``tie_margin=0`` both give identical trees.
+        resolution: outputs closer than half of this to an output seen before are that
+            output (its class); 0 (the default): every distinct value is a class.
+            Continuous outputs otherwise make every example a class of its own, which no
+            leaf predicts, so nearly every example rebuilds the tree.
+        partial_rebuild: rebuild only along the mispredicted example's path, keeping the
+            subtrees off it (the release's behaviour); False rebuilds the whole tree from
+            all examples every time (subtrees that absorbed examples may then split
+            differently).
 
     Attributes:
         split_searches: number of nodes whose split was searched so far (a diagnostic of how
@@ -98,6 +129,7 @@ class C45Tree(DiscreteTreeLearner):
         tie_margin: float = 1e-9,
         equal_splits: bool = True,
         error_threshold: float = 0.75,
+        resolution: float = 0.0,
         partial_rebuild: bool = True,
     ) -> None:
         super().__init__(n_inputs, feat_pct=feat_pct, seed=seed)
@@ -108,9 +140,12 @@ class C45Tree(DiscreteTreeLearner):
         self.equal_splits = bool(equal_splits)
         self.error_threshold = float(error_threshold)
         self.partial_rebuild = bool(partial_rebuild)
+        if not resolution >= 0:
+            raise ValueError(f"resolution must be >= 0, got {resolution}")
+        self.resolution = float(resolution)
         self.split_searches = 0
-        # Examples each node held when it was last built (leaf counts grow without rebuilds).
-        self._built_n = np.zeros(0, dtype=np.int64)
+        #: The root's key of the candidate-skipping hash (fixed for the tree's life).
+        self._salt = np.uint64(self.rng.integers(2**63))
         # The distinct outputs so far, ascending, and the class id of each example (what
         # np.unique(data.y, return_inverse=True) gives), extended as examples arrive.
         self._classes = np.zeros(0)
@@ -119,6 +154,8 @@ class C45Tree(DiscreteTreeLearner):
     def _learn(self, first: int) -> bool:
         if self.n_examples == first:
             return False
+        if self.resolution > 0:
+            self._snap(first)
         if first > 0:
             tree = self.tree
             leaf_n, counts = tree.leaf_n.copy(), tree.counts.copy()
@@ -134,8 +171,29 @@ class C45Tree(DiscreteTreeLearner):
                 new.__dict__.update(tree.__dict__, leaf_n=leaf_n, counts=counts)
                 self.tree = new
                 return True
-        self._rebuild()
+            # the examples before ``wrong`` stay absorbed: kept subtrees keep their counts
+            self._rebuild(wrong, leaf_n, counts)
+        else:
+            self._rebuild(-1, self.tree.leaf_n, self.tree.counts)
         return True
+
+    def _snap(self, first: int) -> None:
+        """Replace each output from ``first`` on by the seen output within resolution / 2.
+
+        The output of every class is the first value seen in it; a new value farther than
+        resolution / 2 from every class starts a new one.
+        """
+        y = self.data.y
+        classes = self._classes
+        half = 0.5 * self.resolution
+        for i in range(first, y.size):
+            v = y[i]
+            k = int(np.searchsorted(classes, v))
+            near = [c for c in classes[max(0, k - 1) : k + 1] if abs(c - v) <= half]
+            if near:
+                y[i] = min(near, key=lambda c, v=v: abs(c - v))
+            else:
+                classes = np.insert(classes, k, v)
 
     def _class_ids(self) -> tuple[np.ndarray, np.ndarray]:
         """Return the distinct outputs (ascending) and every example's index among them."""
@@ -151,21 +209,28 @@ class C45Tree(DiscreteTreeLearner):
                 self._cls = cls.astype(np.int64).ravel()
         return self._classes, self._cls
 
-    def _rebuild(self) -> None:
+    def _rebuild(self, dirty: int, leaf_n: np.ndarray, counts: np.ndarray) -> None:
+        """Rebuild the tree for examples ``dirty ..`` (-1: all of them; see :func:`build`).
+
+        ``leaf_n`` and ``counts`` are the tree's leaf counts with the examples absorbed
+        before ``dirty``.
+        """
         classes, cls = self._class_ids()
-        old = self.tree
-        partial = self.partial_rebuild and self._built_n.size > 0
-        (feature, threshold, equal, left, right, leaf, built_n, leaf_n, start, value_ids,
-         counts, searched) = build(
-            self.data.X, cls, classes.size, self.feat_pct, self.tie_margin,
-            self.min_gain_ratio, self.equal_splits, seed_state(self.rng),
-            old.feature, old.threshold, old.equal, old.left, old.right, self._built_n, partial,
+        tree = self.tree
+        partial = self.partial_rebuild and dirty > 0
+        old = OldTree(tree.feature, tree.threshold, tree.equal, tree.left, tree.right,
+                      tree.leaf, leaf_n, tree.start, np.searchsorted(classes, tree.values),
+                      counts)
+        (feature, threshold, equal, left, right, leaf, leaf_n, start, value_ids, counts,
+         searched) = build(
+            self.data.X, cls, classes.size,
+            new_search(self.feat_pct, self.tie_margin, self.equal_splits, self.rng, self._salt),
+            self.min_gain_ratio, old, dirty if partial else -1,
         )
         self.tree = FlatTree(
             feature=feature, threshold=threshold, equal=equal, left=left, right=right,
             leaf=leaf, leaf_n=leaf_n, start=start, values=classes[value_ids], counts=counts,
         )
-        self._built_n = built_n
         self.split_searches += int(searched)
         self.rebuilds += 1
 
@@ -175,15 +240,71 @@ def seed_state(rng: np.random.Generator) -> np.ndarray:
     return np.array([rng.integers(2**63)], dtype=np.uint64)
 
 
+#: splitmix64's increment (the golden ratio in 64 bits).
+_GOLDEN = np.uint64(0x9E3779B97F4A7C15)
+
+
+class Search(NamedTuple):
+    """The split-search settings of one build (see :class:`C45Tree`) and its streams."""
+
+    feat_pct: float  # probability that a node skips a candidate
+    margin: float  # ratios closer than this tie
+    equal_splits: bool  # also try x == v
+    salt: np.uint64  # the root's key of the skipping hash (the tree's)
+    state: np.ndarray  # (1,) uint64: the splitmix64 stream of tie breaks
+    bits: np.ndarray  # (1,) float64 scratch: a candidate's value ...
+    ubits: np.ndarray  # ... and the same memory read as uint64, for the hash
+
+
+def new_search(
+    feat_pct: float, margin: float, equal_splits: bool, rng: np.random.Generator,
+    salt: np.uint64,
+) -> Search:
+    """Return the :class:`Search` of one build, its tie-break stream drawn from ``rng``."""
+    bits = np.zeros(1)
+    return Search(float(feat_pct), float(margin), bool(equal_splits), np.uint64(salt),
+                  seed_state(rng), bits, bits.view(np.uint64))
+
+
+@numba.njit(nogil=True, cache=True, inline="always")
+def mix(z):  # pragma: no cover (compiled)
+    """Return splitmix64's finaliser of the uint64 ``z`` (a well-spread 64-bit hash)."""
+    z = (z ^ (z >> np.uint64(30))) * np.uint64(0xBF58476D1CE4E5B9)
+    z = (z ^ (z >> np.uint64(27))) * np.uint64(0x94D049BB133111EB)
+    return z ^ (z >> np.uint64(31))
+
+
+@numba.njit(nogil=True, cache=True, inline="always")
+def unit(z):  # pragma: no cover (compiled)
+    """Return the top 53 bits of the uint64 ``z`` as a float in [0, 1)."""
+    return (z >> np.uint64(11)) * (1.0 / 9007199254740992.0)
+
+
 @numba.njit(nogil=True, cache=True)
 def uniform(state):  # pragma: no cover (compiled)
     """Advance the splitmix64 ``state`` (a one-element uint64 array); return a float in [0, 1)."""
-    state[0] += np.uint64(0x9E3779B97F4A7C15)
-    z = state[0]
-    z = (z ^ (z >> np.uint64(30))) * np.uint64(0xBF58476D1CE4E5B9)
-    z = (z ^ (z >> np.uint64(27))) * np.uint64(0x94D049BB133111EB)
-    z = z ^ (z >> np.uint64(31))
-    return (z >> np.uint64(11)) * (1.0 / 9007199254740992.0)
+    state[0] += _GOLDEN
+    return unit(mix(state[0]))
+
+
+@numba.njit(nogil=True, cache=True, inline="always")
+def child_key(key, side):  # pragma: no cover (compiled)
+    """Return the skipping-hash key of a node's child (``side`` 0: left, 1: right)."""
+    return mix(key ^ (_GOLDEN * np.uint64(side + 1)))
+
+
+@numba.njit(nogil=True, cache=True, inline="always")
+def skipped(search, key, dim, value):  # pragma: no cover (compiled)
+    """Return True if the node of ``key`` skips the candidate ``x[dim] <= / == value``.
+
+    A hash of the node's key, the input and the value's bits, below ``feat_pct``: the same
+    at every build, whatever else the node holds.
+    """
+    if search.feat_pct == 0.0:
+        return False
+    search.bits[0] = value
+    z = mix(key ^ mix(search.ubits[0] + _GOLDEN * np.uint64(dim + 1)))
+    return unit(z) < search.feat_pct
 
 
 @numba.njit(nogil=True, cache=True, inline="always")
@@ -311,20 +432,24 @@ def _slots(X):  # noqa: N803  # pragma: no cover (compiled)
 
 @numba.njit(nogil=True, cache=True)
 def _best_split(
-    slot, uniq, offset, cls, idx, lo, hi, total, info_all, feat_pct, margin, equal_splits,
-    state, hist, seen, present, below,
+    slot, uniq, offset, cls, idx, lo, hi, total, info_all, search, key, keep,
+    hist, seen, present, below,
 ):  # pragma: no cover (compiled)
     """Return (gain ratio, input, value, is_equal) of the best split of ``idx[lo:hi]``.
 
-    The gain ratio is -1 when no candidate was tried. The values of each input are visited
-    in ascending order through class histograms per value (``_slots``): ``hist`` (slots x
-    classes) and ``seen`` (slots) are given zeroed and left zeroed; ``present`` and
-    ``below`` are scratch space.
+    The node's candidates are those :func:`skipped` leaves it (``key``: its hash key);
+    ``keep`` is the split it had (input -1: none), returned when its ratio ties with the
+    best (:func:`_kept`). The gain ratio is -1 when no candidate was tried. The values of
+    each input are visited in ascending order through class histograms per value
+    (``_slots``): ``hist`` (slots x classes) and ``seen`` (slots) are given zeroed and left
+    zeroed; ``present`` and ``below`` are scratch space.
     """
     m = hi - lo
     n_classes = total.size
     d = slot.shape[1]
+    margin, state = search.margin, search.state
     best, best_dim, best_val, best_eq = -1.0, -1, 0.0, 0
+    keep_ratio = -1.0
     n_ties = 0
     for i in range(lo, hi):
         e = idx[i]
@@ -363,26 +488,42 @@ def _best_split(
                 below[k] += hist[base + k]
             n_group = seen[r]
             n_below += n_group
-            if feat_pct == 0.0 or uniform(state) >= feat_pct:
-                v = uniq[r]
+            v = uniq[r]
+            if not skipped(search, key, dim, v):
                 ratio = gain_ratio(below, n_below, total, m, info_all)
                 take, n_ties = is_better(ratio, best, n_ties, margin, state)
                 if take:
                     best, best_dim, best_val, best_eq = ratio, dim, v, 0
+                if keep[0] == dim and keep[1] == v and keep[2] == 0:
+                    keep_ratio = ratio
                 # x == min splits the node as x <= min does: tried once, as the cut.
-                if equal_splits and p > 0:
+                if search.equal_splits and p > 0:
                     ratio = gain_ratio(hist[base : base + n_classes], n_group, total, m,
                                        info_all)
                     take, n_ties = is_better(ratio, best, n_ties, margin, state)
                     if take:
                         best, best_dim, best_val, best_eq = ratio, dim, v, 1
+                    if keep[0] == dim and keep[1] == v and keep[2] == 1:
+                        keep_ratio = ratio
         for p in range(n_present):
             r = present[p]
             seen[r] = 0
             base = r * n_classes
             for k in range(n_classes):
                 hist[base + k] = 0
+    if _kept(keep_ratio, best, margin):
+        return keep_ratio, keep[0], keep[1], keep[2]
     return best, best_dim, best_val, best_eq
+
+
+@numba.njit(nogil=True, cache=True, inline="always")
+def _kept(keep_ratio, best, margin):  # pragma: no cover (compiled)
+    """Return True if a node's old split, of ratio ``keep_ratio``, ties with the ``best``.
+
+    A tie (closer than ``margin``) keeps the split the node has, so that a rebuild keeps
+    the subtree below it; with ``margin`` 0 only the best split is kept, as a full build.
+    """
+    return keep_ratio >= 0.0 and best - keep_ratio < margin
 
 
 #: A build scans each input's values through class histograms per value, the release's
@@ -452,8 +593,8 @@ def _sorted_slots(slot, offset, idx, lo, hi, dim, S):  # noqa: N803  # pragma: n
 
 @numba.njit(nogil=True, cache=True)
 def _best_split_sorted(
-    slot, uniq, offset, cls, idx, lo, hi, total, s_total, info_all, feat_pct, margin,
-    equal_splits, state, S,  # noqa: N803
+    slot, uniq, offset, cls, idx, lo, hi, total, s_total, info_all, search, key, keep,
+    S,  # noqa: N803
 ):  # pragma: no cover (compiled)
     """:func:`_best_split` by sorting: the same candidates, in the same order, O(1) each.
 
@@ -465,7 +606,9 @@ def _best_split_sorted(
     """
     m = hi - lo
     keys, order, xl, below, group = S.keys, S.order, S.xl, S.below, S.group
+    margin, state = search.margin, search.state
     best, best_dim, best_val, best_eq = -1.0, -1, 0.0, 0
+    keep_ratio = -1.0
     n_ties = 0
     for dim in range(slot.shape[1]):
         _sorted_slots(slot, offset, idx, lo, hi, dim, S)
@@ -489,22 +632,28 @@ def _best_split_sorted(
             n_group = j - i
             n_below += n_group
             # As in _best_split: the largest value is no cut, x == min no equal test.
-            if j < m and (feat_pct == 0.0 or uniform(state) >= feat_pct):
-                v = uniq[r]
+            v = uniq[r]
+            if j < m and not skipped(search, key, dim, v):
                 ratio = split_ratio(n_below, s_below, m - n_below, s_above, info_all)
                 take, n_ties = is_better(ratio, best, n_ties, margin, state)
                 if take:
                     best, best_dim, best_val, best_eq = ratio, dim, v, 0
-                if equal_splits and i > 0:
+                if keep[0] == dim and keep[1] == v and keep[2] == 0:
+                    keep_ratio = ratio
+                if search.equal_splits and i > 0:
                     ratio = split_ratio(n_group, s_group, m - n_group, s_rest, info_all)
                     take, n_ties = is_better(ratio, best, n_ties, margin, state)
                     if take:
                         best, best_dim, best_val, best_eq = ratio, dim, v, 1
+                    if keep[0] == dim and keep[1] == v and keep[2] == 1:
+                        keep_ratio = ratio
             for q in range(i, j):
                 group[cls[idx[order[q]]]] = 0
             i = j
         for i in range(lo, hi):
             below[cls[idx[i]]] = 0
+    if _kept(keep_ratio, best, margin):
+        return keep_ratio, keep[0], keep[1], keep[2]
     return best, best_dim, best_val, best_eq
 
 
@@ -531,19 +680,21 @@ def _partition(X, idx, buf, lo, hi, dim, value, is_equal):  # pragma: no cover (
 
 
 @numba.njit(nogil=True, cache=True)
-def build(
-    X, cls, n_classes, feat_pct, margin, min_gain_ratio, equal_splits, state,  # noqa: N803
-    old_feature, old_threshold, old_equal, old_left, old_right, old_built, partial,
-):  # pragma: no cover (compiled)
+def build(X, cls, n_classes, search, min_gain_ratio, old, dirty):  # noqa: N803  # pragma: no cover
     """Build a C4.5 tree over all examples, optionally reusing parts of an old tree.
 
-    ``cls`` holds each example's output class (0 .. ``n_classes`` - 1). With ``partial``,
-    a node whose best split equals the old node's keeps it, and each child that holds no
-    more examples than the old child was built with is copied from the old tree without a
-    search (the same examples give the same subtree).
+    ``cls`` holds each example's output class (0 .. ``n_classes`` - 1); ``search`` is the
+    build's :class:`Search`. With ``dirty`` >= 0 the build is partial, for the examples
+    ``dirty ..`` (those the tree mispredicted, and any after them; the earlier ones are in
+    ``old``'s leaf counts): the release's rule. Only the nodes on their paths are searched
+    again: a node whose best split equals the old node's (or ties with it) keeps it, its
+    children that hold none of those examples are copied from ``old`` (an
+    :class:`OldTree`) without a search or a look at their examples, the others are checked
+    in turn; below a split that changed, all is built anew. With ``dirty`` -1 the whole
+    tree is built anew.
 
-    Return the node arrays (feature, threshold, equal, left, right, leaf, built_n), the leaf
-    arrays (leaf_n, start, class ids, counts) and the number of split searches.
+    Return the node arrays (feature, threshold, equal, left, right, leaf), the leaf arrays
+    (leaf_n, start, class ids, counts) and the number of split searches.
     """
     n = X.shape[0]
     cap = 2 * n - 1
@@ -553,7 +704,6 @@ def build(
     left = np.full(cap, -1, dtype=np.int64)
     right = np.full(cap, -1, dtype=np.int64)
     leaf = np.full(cap, -1, dtype=np.int64)
-    built_n = np.zeros(cap, dtype=np.int64)
     leaf_n = np.zeros(n, dtype=np.int64)
     start = np.zeros(n + 1, dtype=np.int64)
     value_ids = np.zeros(n, dtype=np.int64)
@@ -573,20 +723,41 @@ def build(
     present = np.empty(n if use_hist else 0, dtype=np.int64)
     below = np.zeros(n_classes, dtype=np.int64)
     scratch = _sort_scratch(0 if use_hist else n, 0 if use_hist else n_classes)
-    # Stack of pending nodes: node id, example range, old node id, build mode.
+    # Stack of pending nodes: node id, example range, old node id, build mode, hash key.
     s_node = np.empty(cap, dtype=np.int64)
     s_lo = np.empty(cap, dtype=np.int64)
     s_hi = np.empty(cap, dtype=np.int64)
     s_old = np.empty(cap, dtype=np.int64)
     s_mode = np.empty(cap, dtype=np.int64)
-    s_node[0], s_lo[0], s_hi[0] = 0, 0, n
-    s_old[0], s_mode[0] = (0, _CHECK) if partial else (-1, _FULL)
+    s_key = np.empty(cap, dtype=np.uint64)
+    s_node[0], s_lo[0], s_hi[0], s_key[0] = 0, 0, n, search.salt
+    s_old[0], s_mode[0] = (0, _CHECK) if dirty >= 0 else (-1, _FULL)
     top = 1
     n_nodes, n_leaves, n_values, searched = 1, 0, 0, 0
     while top > 0:
         top -= 1
-        node, lo, hi, old, mode = s_node[top], s_lo[top], s_hi[top], s_old[top], s_mode[top]
-        built_n[node] = hi - lo
+        node, lo, hi, at, mode = s_node[top], s_lo[top], s_hi[top], s_old[top], s_mode[top]
+        key = s_key[top]
+        if mode == _KEEP:  # a copy of the old subtree, numbered as a build would number it
+            if old.feature[at] < 0:
+                j = old.leaf[at]
+                leaf[node] = n_leaves
+                leaf_n[n_leaves] = old.leaf_n[j]
+                for k in range(old.start[j], old.start[j + 1]):
+                    value_ids[n_values] = old.value_ids[k]
+                    counts[n_values] = old.counts[k]
+                    n_values += 1
+                n_leaves += 1
+                start[n_leaves] = n_values
+                continue
+            feature[node], threshold[node] = old.feature[at], old.threshold[at]
+            equal[node] = old.equal[at]
+            left[node], right[node] = n_nodes, n_nodes + 1
+            n_nodes += 2
+            s_node[top], s_old[top], s_mode[top] = right[node], old.right[at], _KEEP
+            s_node[top + 1], s_old[top + 1], s_mode[top + 1] = left[node], old.left[at], _KEEP
+            top += 2
+            continue
         n_distinct = 0
         for i in range(lo, hi):
             c = cls[idx[i]]
@@ -597,27 +768,26 @@ def build(
         classes = node_cls[:n_distinct]
         classes.sort()
         split = False
-        if mode == _KEEP:
-            split = old_feature[old] >= 0
-            dim, value, is_equal = old_feature[old], old_threshold[old], old_equal[old]
-        elif n_distinct > 1:
+        if n_distinct > 1:
             searched += 1
             info_all = 0.0
             for c in classes:
                 p = total[c] / (hi - lo)
                 info_all -= p * np.log(p)
+            keep = ((old.feature[at], old.threshold[at], old.equal[at]) if mode == _CHECK
+                    else (-1, 0.0, np.int8(0)))
             if use_hist:
                 ratio, dim, value, is_equal = _best_split(
-                    slot, uniq, offset, cls, idx, lo, hi, total, info_all, feat_pct, margin,
-                    equal_splits, state, hist, seen, present, below,
+                    slot, uniq, offset, cls, idx, lo, hi, total, info_all, search, key, keep,
+                    hist, seen, present, below,
                 )
             else:
                 s_total = 0.0
                 for c in classes:
                     s_total += scratch.xl[total[c]]
                 ratio, dim, value, is_equal = _best_split_sorted(
-                    slot, uniq, offset, cls, idx, lo, hi, total, s_total, info_all,
-                    feat_pct, margin, equal_splits, state, scratch,
+                    slot, uniq, offset, cls, idx, lo, hi, total, s_total, info_all, search,
+                    key, keep, scratch,
                 )
             split = ratio >= min_gain_ratio
         if not split:
@@ -637,29 +807,31 @@ def build(
         feature[node], threshold[node], equal[node] = dim, value, is_equal
         left[node], right[node] = n_nodes, n_nodes + 1
         n_nodes += 2
-        reuse = mode == _KEEP or (
+        reuse = (
             mode == _CHECK
-            and old_feature[old] == dim
-            and old_threshold[old] == value
-            and old_equal[old] == is_equal
+            and old.feature[at] == dim
+            and old.threshold[at] == value
+            and old.equal[at] == is_equal
         )
         # Push the right child first so that the left one is numbered and built first.
-        for child, c_lo, c_hi, c_old in (
-            (right[node], mid, hi, old_right[old] if reuse else -1),
-            (left[node], lo, mid, old_left[old] if reuse else -1),
+        for side, child, c_lo, c_hi, c_old in (
+            (1, right[node], mid, hi, old.right[at] if reuse else -1),
+            (0, left[node], lo, mid, old.left[at] if reuse else -1),
         ):
             s_node[top], s_lo[top], s_hi[top], s_old[top] = child, c_lo, c_hi, c_old
-            if not reuse:
-                s_mode[top] = _FULL
-            elif mode == _KEEP or c_hi - c_lo <= old_built[c_old]:
+            s_key[top] = child_key(key, side)
+            s_mode[top] = _FULL
+            if reuse:
                 s_mode[top] = _KEEP
-            else:
-                s_mode[top] = _CHECK
+                for i in range(c_lo, c_hi):
+                    if idx[i] >= dirty:
+                        s_mode[top] = _CHECK
+                        break
             top += 1
     return (
         feature[:n_nodes].copy(), threshold[:n_nodes].copy(), equal[:n_nodes].copy(),
         left[:n_nodes].copy(), right[:n_nodes].copy(), leaf[:n_nodes].copy(),
-        built_n[:n_nodes].copy(), leaf_n[:n_leaves].copy(), start[: n_leaves + 1].copy(),
+        leaf_n[:n_leaves].copy(), start[: n_leaves + 1].copy(),
         value_ids[:n_values].copy(), counts[:n_values].copy(), searched,
     )
 

@@ -34,6 +34,8 @@ from rl_common.seeding import SeedLike, make_rng
 TREE_RANGE_PCT = 0.0001
 #: Probability that a forest skips each split candidate at each build.
 FOREST_FEAT_PCT = 0.2
+#: C4.5 outputs closer than half of this fraction of the output's range are one class.
+C45_RESOLUTION_PCT = 0.001
 #: The history of a query without one.
 _NO_HISTORY = np.zeros(0, dtype=np.int64)
 
@@ -42,7 +44,9 @@ def _learner_factory(
     learner: str, output_range: float, feat_pct: float, bounds: tuple[np.ndarray, np.ndarray]
 ) -> Callable:
     makers: dict[str, Callable[[int, np.random.Generator], TreeLearner]] = {
-        "c45": lambda n, rng: C45Tree(n, feat_pct=feat_pct, seed=rng),
+        "c45": lambda n, rng: C45Tree(
+            n, feat_pct=feat_pct, seed=rng, resolution=C45_RESOLUTION_PCT * output_range
+        ),
         "stump": lambda n, rng: Stump(n, feat_pct=feat_pct, seed=rng),
         "m5": lambda n, rng: M5Tree(
             n, output_range=output_range, input_bounds=bounds, all_features=True,

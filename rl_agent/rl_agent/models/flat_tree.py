@@ -113,6 +113,13 @@ def tree_change(
         if a count reaches ``count_cap`` in one tree and not in the other); else
         ``Change.NONE``.
     """
+    if (new.feature is old.feature and new.threshold is old.threshold
+            and new.start is old.start and new.values is old.values
+            and new.coef is old.coef):
+        # The same splits and outcomes, other counts (an example absorbed into its leaf):
+        # compare leaf by leaf, without tracking regions.
+        return Change(_leafwise_change(new.leaf_n, new.counts, old.leaf_n, old.counts,
+                                       new.start, linear, tol, count_cap, threshold))
     code = _tree_change(
         new.feature, new.threshold, new.equal, new.left, new.right, new.leaf, new.leaf_n,
         new.start, new.values, new.counts, new.coef,
@@ -121,6 +128,36 @@ def tree_change(
         linear, lo, hi, tol, count_cap, threshold,
     )
     return Change(code)
+
+
+@numba.njit(nogil=True, cache=True)
+def _leafwise_change(
+    a_leaf_n, a_counts, b_leaf_n, b_counts, start, linear, tol, count_cap, threshold
+):  # pragma: no cover (compiled)
+    """:func:`tree_change` of two trees that differ in their counts only; return an int.
+
+    Both have the same nodes and leaf outcomes (``start`` of both, the same values): leaf
+    ``j`` of one is leaf ``j`` of the other. Linear leaves then predict the same; discrete
+    leaves differ when an outcome's frequency moves by more than ``tol``.
+    """
+    counts_differ = False
+    for j in range(a_leaf_n.size):
+        if not linear:
+            a_total = 0.0
+            b_total = 0.0
+            for k in range(start[j], start[j + 1]):
+                a_total += a_counts[k]
+                b_total += b_counts[k]
+            for k in range(start[j], start[j + 1]):
+                if abs(a_counts[k] / a_total - b_counts[k] / b_total) > tol:
+                    return 1
+        if count_cap > 0:
+            n_a, n_b = a_leaf_n[j], b_leaf_n[j]
+            if threshold:
+                counts_differ |= (n_a >= count_cap) != (n_b >= count_cap)
+            else:
+                counts_differ |= min(n_a, count_cap) != min(n_b, count_cap)
+    return 2 if counts_differ else 0
 
 
 @numba.njit(nogil=True, cache=True)

@@ -143,6 +143,11 @@ def _node_records(tree: FlatTree) -> np.ndarray:
     return records.ravel()
 
 
+def _frequencies(counts: np.ndarray, start: np.ndarray, sizes: np.ndarray) -> np.ndarray:
+    """Return each leaf's outcome counts divided by the leaf's total."""
+    return counts / np.repeat(np.add.reduceat(counts, start[:-1]), sizes)
+
+
 #: The tree of the full-data slot of a forest without one (never modified).
 _NO_TREE = FlatTree()
 
@@ -165,11 +170,20 @@ class Packer:
         """Store the pieces of ``tree`` in slot ``i`` (leaf frequencies computed here)."""
         n_leaves = tree.n_leaves
         start = tree.start[: n_leaves + 1]
+        sizes = np.diff(start)
+        last = self._trees[i]
+        if (last is not None and last.feature is tree.feature and last.start is tree.start
+                and last.values is tree.values and last.coef is tree.coef):
+            # only counts differ (an absorbed example): keep the nodes and the outcomes
+            self._trees[i] = tree
+            self._floats[0][i] = tree.leaf_n.astype(np.float64)
+            if discrete and tree.values.size:
+                self._floats[2][i] = _frequencies(tree.counts, start, sizes)
+            return
         values = probs = np.zeros(0)
         width = 1
         if discrete and tree.values.size:
-            sizes = np.diff(start)
-            probs = tree.counts / np.repeat(np.add.reduceat(tree.counts, start[:-1]), sizes)
+            probs = _frequencies(tree.counts, start, sizes)
             values = tree.values
             width = int(sizes.max())
         if discrete or tree.coef.shape != (n_leaves, n_inputs + 1):
