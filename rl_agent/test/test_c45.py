@@ -485,7 +485,7 @@ def test_outputs_within_the_resolution_are_one_class():
     assert coarse.rebuilds < 0.5 * exact.rebuilds
     outputs = np.unique(coarse.tree.values)
     assert np.diff(outputs).min() > 0.00025  # classes are half a resolution apart at least
-    for x, target in zip(X[:200], y[:200], strict=True):  # every output is a seen value ...
+    for x in X[:200]:  # every output is a seen value ...
         values, _ = coarse.predict(x)
         assert np.isin(values, y).all()
     snapped = coarse.data.y  # ... and each example's is its class's, within half of it

@@ -242,3 +242,17 @@ def test_known_grows_for_exactly_predicted_linear_outputs():
         model.update([e])
         known.append(model.query(e.state, 1).known)
     assert known == [False, False, False, True]
+
+
+def test_each_experience_stored_once():
+    model = FactoredModel(DESC, n_trees=5, seed=0)
+    rng = np.random.default_rng(0)
+    for _ in range(200):
+        s = rng.integers(0, 9, 2).astype(float)
+        model.update([Experience(s, int(rng.integers(2)), 0.0, s + 1, False)])
+    assert model.store.size == 200
+    trees = [t for f in model.forests for t in f.trees]
+    assert all(t.data.store is model.store for t in trees)
+    own_rows = sum(t.data._x.nbytes for t in trees)
+    assert own_rows == 0
+    assert model.nbytes - model.store.nbytes == sum(f.nbytes for f in model.forests)

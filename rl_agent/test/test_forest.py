@@ -246,3 +246,33 @@ def test_errors_and_empty():
         Forest(c45, 2, n_trees=0)
     empty = Forest(c45, 2)
     assert empty.predict(np.zeros(2))[0].size == 0 and empty.confidence(np.zeros(2)) == 0.0
+
+
+@pytest.mark.parametrize("make", [
+    lambda n, rng: C45Tree(n, feat_pct=0.2, seed=rng),
+    lambda n, rng: M5Tree(n, output_range=2.0, feat_pct=0.2, seed=rng),
+])
+@pytest.mark.parametrize("combination", ["average", "best", "separate"])
+def test_a_shared_store_holds_each_input_once_and_changes_no_prediction(make, combination):
+    from rl_agent.models.buffer import InputStore
+
+    rng = np.random.default_rng(4)
+    X = rng.integers(0, 4, size=(300, 3)).astype(float)
+    y = (X[:, 0] > 1) + 0.5 * (X[:, 1] == 2)
+    store = InputStore(3)
+    shared = Forest(make, 3, combination=combination, seed=7, store=store)
+    own = Forest(make, 3, combination=combination, seed=7)
+    for lo in range(0, 300, 30):
+        ids = store.append(X[lo : lo + 30])
+        assert shared.add_batch(X[lo : lo + 30], y[lo : lo + 30], ids) == own.add_batch(
+            X[lo : lo + 30], y[lo : lo + 30])
+    assert store.size == 300
+    for a, b in zip(shared.trees, own.trees, strict=True):
+        assert a.data.store is store and a.data._x.size == 0  # row numbers only
+        np.testing.assert_array_equal(a.data.X, b.data.X)
+    for x in X[:50]:
+        for u, v in zip(shared.predict(x), own.predict(x), strict=True):
+            np.testing.assert_array_equal(u, v)
+    assert shared.nbytes < own.nbytes
+    with pytest.raises(ValueError, match="row numbers"):
+        shared.add_batch(X[:1], y[:1])  # a store's trees need the rows' numbers

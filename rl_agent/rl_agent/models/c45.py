@@ -161,8 +161,8 @@ class C45Tree(DiscreteTreeLearner):
             leaf_n, counts = tree.leaf_n.copy(), tree.counts.copy()
             wrong = absorb(
                 tree.feature, tree.threshold, tree.equal, tree.left, tree.right, tree.leaf,
-                tree.start, tree.values, leaf_n, counts, self.data.X, self.data.y, first,
-                self.error_threshold,
+                tree.start, tree.values, leaf_n, counts, self.data.rows_from(first),
+                self.data.y[first:], self.error_threshold,
             )
             if wrong < 0:
                 # Replace, not mutate, so that a published tree never changes under a reader.
@@ -172,7 +172,7 @@ class C45Tree(DiscreteTreeLearner):
                 self.tree = new
                 return True
             # the examples before ``wrong`` stay absorbed: kept subtrees keep their counts
-            self._rebuild(wrong, leaf_n, counts)
+            self._rebuild(first + wrong, leaf_n, counts)
         else:
             self._rebuild(-1, self.tree.leaf_n, self.tree.counts)
         return True
@@ -839,15 +839,15 @@ def build(X, cls, n_classes, search, min_gain_ratio, old, dirty):  # noqa: N803 
 @numba.njit(nogil=True, cache=True)
 def absorb(
     feature, threshold, equal, left, right, leaf, start, values, leaf_n, counts,
-    X, y, first, error_threshold,  # noqa: N803
+    X, y, error_threshold,  # noqa: N803
 ):  # pragma: no cover (compiled)
-    """Add examples ``first ..`` to the counts of their leaves while the tree predicts them.
+    """Add the examples ``X``, ``y`` to the counts of their leaves while the tree predicts them.
 
     An example is predicted when its output's frequency in its leaf is at least
     ``error_threshold``. Return the index of the first example that is not (the tree must
     then be rebuilt; ``leaf_n`` and ``counts`` are partly updated), or -1.
     """
-    for i in range(first, X.shape[0]):
+    for i in range(X.shape[0]):
         j = find_leaf(feature, threshold, equal, left, right, leaf, X[i])
         hit = -1
         for k in range(start[j], start[j + 1]):

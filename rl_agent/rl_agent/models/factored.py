@@ -19,6 +19,7 @@ from collections.abc import Callable, Sequence
 import numba
 import numpy as np
 
+from rl_agent.models.buffer import InputStore
 from rl_agent.models.c45 import C45Tree
 from rl_agent.models.forest import Combination, Forest
 from rl_agent.models.learner import TreeLearner
@@ -131,6 +132,8 @@ class FactoredModel(Model):
             np.concatenate([description.min_state, np.zeros(one_hots)]),
             np.concatenate([description.max_state, np.ones(one_hots)]),
         )
+        #: Every forest's input rows, stored once (the trees keep row numbers).
+        self.store = InputStore(self.n_inputs)
         self.forests = []
         for out_range in outputs:
             make_tree = _learner_factory(learner, float(out_range), feat_pct, bounds)
@@ -147,6 +150,7 @@ class FactoredModel(Model):
                     output_range=float(out_range),
                     m=m,
                     seed=self.rng,
+                    store=self.store,
                 )
             )
         self.feature_forests = self.forests[: self.n_features]
@@ -209,16 +213,17 @@ class FactoredModel(Model):
         )
         rewards = np.array([e.reward for e in experiences])
         terminal = np.array([e.terminal for e in experiences], dtype=bool)
-        changed = self.reward_forest.add_batch(X, rewards)
+        ids = self.store.append(X)
+        changed = self.reward_forest.add_batch(X, rewards, ids)
         if self.terminal_forest is not None:
-            changed |= self.terminal_forest.add_batch(X, terminal.astype(np.float64))
+            changed |= self.terminal_forest.add_batch(X, terminal.astype(np.float64), ids)
         live = ~terminal
         if live.any():
             nxt = np.array([e.next_state for e in experiences])[live]
             if self.relative:
                 nxt = nxt - X[live, : self.n_features]
             for i, forest in enumerate(self.feature_forests):
-                changed |= forest.add_batch(X[live], nxt[:, i])
+                changed |= forest.add_batch(X[live], nxt[:, i], ids[live])
         self.n_experiences += len(experiences)
         if changed:  # else the pack stays: no prediction moved beyond the tolerance
             self.generation += 1
@@ -277,8 +282,8 @@ class FactoredModel(Model):
 
     @property
     def nbytes(self) -> int:
-        """Bytes held by every forest."""
-        return sum(f.nbytes for f in self.forests)
+        """Bytes held by every forest and the input rows they share."""
+        return self.store.nbytes + sum(f.nbytes for f in self.forests)
 
 
 @numba.njit(nogil=True, cache=True)

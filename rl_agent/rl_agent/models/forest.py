@@ -19,6 +19,7 @@ from enum import StrEnum
 import numba
 import numpy as np
 
+from rl_agent.models.buffer import InputStore
 from rl_agent.models.flat_tree import FlatTree, tree_change
 from rl_agent.models.learner import TreeLearner
 from rl_agent.models.model import TOLERANCE, Change
@@ -64,6 +65,9 @@ class Forest:
             1 - sd(tree predictions) / output_range).
         m: known threshold of the agent; a single tree's confidence is leaf count / (2m).
         seed: random stream of the assignment, the noise and the trees.
+        store: the model's input rows, shared by every tree (each keeps row numbers into
+            it: :meth:`TreeLearner.share_inputs`); :meth:`add_batch` then takes the rows'
+            numbers. None: each tree keeps its own rows.
 
     Raises:
         ValueError: for a non-positive ``n_trees``, ``m`` or ``output_range``, or an unknown
@@ -83,6 +87,7 @@ class Forest:
         output_range: float = 1.0,
         m: int = 5,
         seed: SeedLike = None,
+        store: InputStore | None = None,
     ) -> None:
         if n_trees < 1:
             raise ValueError(f"n_trees must be >= 1, got {n_trees}")
@@ -106,6 +111,9 @@ class Forest:
         self.full_tree = (
             make_tree(n_inputs, self.rng) if self.combination is Combination.SEPARATE else None
         )
+        if store is not None:
+            for tree in [*self.trees, *([self.full_tree] if self.full_tree else [])]:
+                tree.share_inputs(store)
         for tree in self.trees:
             # leaf counts below m decide the factored model's known flag; a single tree's,
             # below 2m, its confidence
@@ -129,8 +137,12 @@ class Forest:
         """Each tree's fraction of examples predicted right before training on them."""
         return self._hits / max(1, self.n_examples)
 
-    def add_batch(self, X: np.ndarray, y: np.ndarray) -> Change:  # noqa: N803
+    def add_batch(
+        self, X: np.ndarray, y: np.ndarray, ids: np.ndarray | None = None  # noqa: N803
+    ) -> Change:
         """Train on examples in order; return what in the forest's predictions changed.
+
+        ``ids`` are the rows of ``X`` in the forest's store, if it has one.
 
         Returns:
             ``Change.OUTCOMES`` when the combined distribution may have moved: AVERAGE, a
@@ -159,15 +171,19 @@ class Forest:
                 for t, tree in enumerate(self.trees):
                     self._hits[t] += self._correct(tree, X[i], y[i])
                     if take[i, t]:
-                        changes[t] |= tree.add(X[i], targets[i, t])
+                        changes[t] |= tree.add_batch(
+                            X[i : i + 1], targets[i : i + 1, t],
+                            None if ids is None else ids[i : i + 1],
+                        )
         else:
             for t, tree in enumerate(self.trees):
                 rows = take[:, t]
                 if rows.any():
-                    changes[t] = tree.add_batch(X[rows], targets[rows, t])
+                    changes[t] = tree.add_batch(X[rows], targets[rows, t],
+                                                None if ids is None else ids[rows])
         full = Change.NONE
         if self.full_tree is not None:
-            full = self.full_tree.add_batch(X, y)
+            full = self.full_tree.add_batch(X, y, ids)
         self.n_examples += n
         known = [self._known_moved(t, c) for t, c in enumerate(changes)]
         return self._change(changes, full, any(known))
@@ -296,7 +312,7 @@ class Forest:
 
     @property
     def nbytes(self) -> int:
-        """Bytes held by the trees."""
+        """Bytes held by the trees (a shared store not counted)."""
         trees = self.trees + ([self.full_tree] if self.full_tree is not None else [])
         return sum(tree.nbytes for tree in trees)
 

@@ -7,7 +7,7 @@ from abc import ABC, abstractmethod
 
 import numpy as np
 
-from rl_agent.models.buffer import ExampleBuffer
+from rl_agent.models.buffer import ExampleBuffer, InputStore
 from rl_agent.models.flat_tree import FlatTree, tree_change
 from rl_agent.models.model import TOLERANCE, Change
 from rl_common.seeding import SeedLike, make_rng
@@ -50,6 +50,10 @@ class TreeLearner(ABC):
         self.feat_pct = feat_pct
         self.rng = make_rng(seed)
         self.data = ExampleBuffer(n_inputs)
+        #: The smallest and largest input of each kind seen in training (inf / -inf;
+        #: kept by continuous learners only, whose change box they bound).
+        self.seen_lo = np.full(n_inputs, np.inf)
+        self.seen_hi = np.full(n_inputs, -np.inf)
         self.tree = FlatTree()
         #: Number of full or partial rebuilds so far (build-on-error skips some).
         self.rebuilds = 0
@@ -64,12 +68,28 @@ class TreeLearner(ABC):
         """Number of training examples so far."""
         return self.data.size
 
+    def share_inputs(self, store: InputStore) -> None:
+        """Keep the row numbers of examples in ``store`` (a model's) instead of the rows.
+
+        :meth:`add_batch` then takes the row numbers with the examples.
+
+        Raises:
+            ValueError: if the tree has already been trained.
+        """
+        if self.n_examples:
+            raise ValueError("share_inputs must come before any training")
+        self.data = ExampleBuffer(self.n_inputs, store=store)
+
     def add(self, x: np.ndarray, y: float) -> Change:
         """Train on one example; return what changed (see :meth:`add_batch`)."""
         return self.add_batch(np.asarray(x, dtype=np.float64)[None, :], np.array([y], float))
 
-    def add_batch(self, X: np.ndarray, y: np.ndarray) -> Change:  # noqa: N803
+    def add_batch(
+        self, X: np.ndarray, y: np.ndarray, ids: np.ndarray | None = None  # noqa: N803
+    ) -> Change:
         """Train on several examples, in order; return what changed against the reference.
+
+        ``ids`` are the rows of ``X`` in the shared store (:meth:`share_inputs`), if any.
 
         Returns:
             ``Change.OUTCOMES`` if a prediction moved beyond the tolerance (always on the
@@ -78,7 +98,8 @@ class TreeLearner(ABC):
             the reference.
 
         Raises:
-            ValueError: if the shapes do not match ``n_inputs`` or a value is not finite.
+            ValueError: if the shapes do not match ``n_inputs`` or a value is not finite,
+                or the tree shares a store and ``ids`` is missing.
         """
         X = np.asarray(X, dtype=np.float64)  # noqa: N806
         y = np.asarray(y, dtype=np.float64)
@@ -90,7 +111,10 @@ class TreeLearner(ABC):
         if not (np.isfinite(X).all() and np.isfinite(y).all()):
             raise ValueError("inputs and targets must be finite")
         first = self.data.size
-        self.data.extend(X, y)
+        self.data.extend(X, y, ids)
+        if len(y) and not self.discrete:  # the change box of linear leaves
+            np.minimum(self.seen_lo, X.min(axis=0), out=self.seen_lo)
+            np.maximum(self.seen_hi, X.max(axis=0), out=self.seen_hi)
         if not self._learn(first):
             return Change.NONE
         if self._reference is None:
@@ -142,5 +166,5 @@ class TreeLearner(ABC):
 
     @property
     def nbytes(self) -> int:
-        """Bytes held by the training data and the tree."""
+        """Bytes held by the tree and its own training data (a shared store not counted)."""
         return self.data.nbytes + self.tree.nbytes

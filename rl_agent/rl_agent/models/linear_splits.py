@@ -59,8 +59,9 @@ class LinearSplitsTree(LinearTreeLearner):
         self.min_error = MIN_SDR_FRACTION * self.output_range
 
     def _learn(self, first: int) -> bool:
-        if first > 0 and not mispredicted(self.tree, self.data.X[first:], self.data.y[first:]):
-            self.tree = with_counts(self.tree, self.data.X[first:])
+        new = self.data.rows_from(first)
+        if first > 0 and not mispredicted(self.tree, new, self.data.y[first:]):
+            self.tree = with_counts(self.tree, new)
             return True
         arrays = build_linear_splits(
             self.data.X,

@@ -79,9 +79,8 @@ class LinearTreeLearner(TreeLearner):
 
     def _change_box(self) -> tuple[np.ndarray, np.ndarray]:
         """Return the box of the input bounds and of the training inputs so far."""
-        X = self.data.X  # noqa: N806
         lo, hi = self._bounds
-        return np.minimum(lo, X.min(axis=0)), np.maximum(hi, X.max(axis=0))
+        return np.minimum(lo, self.seen_lo), np.maximum(hi, self.seen_hi)
 
     def predict(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Return the leaf's linear prediction for ``x`` with probability 1.
