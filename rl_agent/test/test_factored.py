@@ -256,3 +256,19 @@ def test_each_experience_stored_once():
     own_rows = sum(t.data._x.nbytes for t in trees)
     assert own_rows == 0
     assert model.nbytes - model.store.nbytes == sum(f.nbytes for f in model.forests)
+
+
+def test_resolution_makes_close_c45_outputs_one_class():
+    rng = np.random.default_rng(1)
+    exps = []
+    for _ in range(100):
+        s = rng.uniform(0, 9, 2)
+        exps.append(Experience(s, int(rng.integers(2)), 0.0, s + rng.uniform(0, 0.05, 2), False))
+    exact = FactoredModel(DESC, n_trees=1, seed=0)
+    coarse = FactoredModel(DESC, n_trees=1, seed=0, resolution=0.01)  # 0.1 of range 10
+    exact.update(exps)
+    coarse.update(exps)
+    changes = np.unique(coarse.feature_forests[0].trees[0].data.y)
+    assert changes.size <= 2 < np.unique(exact.feature_forests[0].trees[0].data.y).size
+    with pytest.raises(ValueError, match="resolution"):
+        FactoredModel(DESC, resolution=-0.1)

@@ -35,18 +35,17 @@ from rl_common.seeding import SeedLike, make_rng
 TREE_RANGE_PCT = 0.0001
 #: Probability that a forest skips each split candidate at each build.
 FOREST_FEAT_PCT = 0.2
-#: C4.5 outputs closer than half of this fraction of the output's range are one class.
-C45_RESOLUTION_PCT = 0.001
 #: The history of a query without one.
 _NO_HISTORY = np.zeros(0, dtype=np.int64)
 
 
 def _learner_factory(
-    learner: str, output_range: float, feat_pct: float, bounds: tuple[np.ndarray, np.ndarray]
+    learner: str, output_range: float, feat_pct: float, bounds: tuple[np.ndarray, np.ndarray],
+    resolution: float,
 ) -> Callable:
     makers: dict[str, Callable[[int, np.random.Generator], TreeLearner]] = {
         "c45": lambda n, rng: C45Tree(
-            n, feat_pct=feat_pct, seed=rng, resolution=C45_RESOLUTION_PCT * output_range
+            n, feat_pct=feat_pct, seed=rng, resolution=resolution * output_range
         ),
         "stump": lambda n, rng: Stump(n, feat_pct=feat_pct, seed=rng),
         "m5": lambda n, rng: M5Tree(
@@ -87,6 +86,9 @@ class FactoredModel(Model):
         history: number of past actions in the inputs (k, for delayed domains).
         m: known threshold (used by the confidence of single trees).
         min_prob: next-state branches less likely than this are dropped.
+        resolution: C4.5 outputs within half this fraction of the output's range of an
+            output seen before are its class (:class:`C45Tree`'s ``resolution``); 0, as
+            the release: every distinct value is a class (docs/models.md measures both).
         seed: random stream of the forests.
 
     Attributes:
@@ -94,7 +96,7 @@ class FactoredModel(Model):
             the generation it was packed at.
 
     Raises:
-        ValueError: for a negative history or a ``min_prob`` outside (0, 1].
+        ValueError: for a negative history or resolution, or a ``min_prob`` outside (0, 1].
     """
 
     def __init__(
@@ -108,10 +110,13 @@ class FactoredModel(Model):
         history: int = 0,
         m: int = 5,
         min_prob: float = 1e-3,
+        resolution: float = 0.0,
         seed: SeedLike = None,
     ) -> None:
         if history < 0:
             raise ValueError(f"history must be >= 0, got {history}")
+        if not resolution >= 0:
+            raise ValueError(f"resolution must be >= 0, got {resolution}")
         if not 0.0 < min_prob <= 1.0:
             raise ValueError(f"min_prob must be in (0, 1], got {min_prob}")
         self.description = description
@@ -136,7 +141,7 @@ class FactoredModel(Model):
         self.store = InputStore(self.n_inputs)
         self.forests = []
         for out_range in outputs:
-            make_tree = _learner_factory(learner, float(out_range), feat_pct, bounds)
+            make_tree = _learner_factory(learner, float(out_range), feat_pct, bounds, resolution)
             threshold = TREE_RANGE_PCT * out_range
             continuous = learner != "c45" and learner != "stump"
             self.forests.append(
