@@ -80,9 +80,6 @@ name_of() {  # the name of the node with pid $1
   local entry
   for entry in "${nodes[@]}"; do [ "${entry%%:*}" != "$1" ] || echo "${entry#*:}"; done
 }
-_warmup_summary() {  # the compile run's last line
-  tail -n 1 "$1" 2>/dev/null | cut -c1-100
-}
 interrupted() {
   trap '' INT TERM
   stop_nodes
@@ -119,25 +116,6 @@ else
     agent_args+=(-p model:=m5tree -p history:=2 -p planner:=paralleluct -p actrate:=10.0
                  -p immediate:=true -p bins:=12,120,4,10)
   fi
-fi
-if [ -z "${env_name}" ] && [ "${agent}" = texplore ] \
-    && ! cmp -s "${STAMPS}/build" "${STAMPS}/car-demo-warm" 2>/dev/null; then
-  # numba compiles TEXPLORE's code on first use (the build drops every cache): minutes on a
-  # busy machine, during which the agent could not act and the car sat in its safe state.
-  # Three short episodes of the same agent in the experiment runner compile it first.
-  log="${WS_ROOT}/log/car_demo_warmup.log"
-  say "compiling TEXPLORE's numba code for the car (once per build; a few minutes; log: ${log#"${WS_ROOT}"/})"
-  warm_out="$(mktemp -d)"
-  if ! _with_progress "compiling" "${log}" _warmup_summary \
-      "${WS_ROOT}/install/rl_experiment/lib/rl_experiment/experiment" --agent texplore \
-      --env car2to5 --model m5tree --history 2 --planner paralleluct --bins 12,120,4,10 \
-      --rollouts 20 --nepisodes 3 --out "${warm_out}/run"; then
-    rm -rf "${warm_out}"
-    tail -n 20 "${log}" >&2
-    die "the compile run failed (see ${log#"${WS_ROOT}"/})"
-  fi
-  rm -rf "${warm_out}"
-  cp "${STAMPS}/build" "${STAMPS}/car-demo-warm"
 fi
 say "starting agent node: agent=${agent} seed=${seed} episodes=${episodes}"
 "${WS_ROOT}/install/rl_agent/lib/rl_agent/agent" --ros-args "${agent_args[@]}" &

@@ -7,6 +7,7 @@
 #      --ray (each skipped when unchanged), installed by uv (requirements/installer.txt;
 #      WS_INSTALLER=pip: by pip, slower);
 #   3. the colcon workspace is built into install/ (skipped when no package source changed);
+#   4. after a build, the agents' numba code is compiled once (python -m rl_agent.warmup);
 # and exports the environment the ROS 2 wheels, colcon and the installed packages need.
 # Long steps print a status line every WS_PROGRESS_SECONDS (default 15) seconds.
 
@@ -255,6 +256,30 @@ _build() {
   echo "${want}" >"${STAMPS}/build"
 }
 
+_warmup_summary() {  # the warm-up's stage under way, from its log
+  tail -n 1 "$1" 2>/dev/null | sed 's/^\[warm-up\] //' | cut -c1-100
+}
+
+# _warm_up: after a build (which dropped numba's caches), compile the agents' numba code
+# once (python -m rl_agent.warmup), so that no run compiles for a minute in its first
+# steps; skipped while "${STAMPS}/warmup" matches the build and install/ holds a cache.
+_warm_up() {
+  local log="${WS_ROOT}/log/warmup.log" cached
+  cached="$(find "${WS_ROOT}/install/rl_agent" -path '*/__pycache__/*' -name '*.nbi' \
+    -print -quit 2>/dev/null || true)"
+  if [ -n "${cached}" ] && cmp -s "${STAMPS}/build" "${STAMPS}/warmup" 2>/dev/null; then
+    return 0
+  fi
+  mkdir -p "${WS_ROOT}/log"
+  say "compiling the agents' numba code, once per build (about 1-2 min; log: log/warmup.log)"
+  if ! _with_progress "numba warm-up" "${log}" _warmup_summary \
+      "${VENV}/bin/python" -P -m rl_agent.warmup; then
+    tail -n 20 "${log}" >&2
+    die "the numba warm-up failed: the agents' compiled code did not compile or run (see log/warmup.log; to retry alone: source scripts/activate.sh && python -m rl_agent.warmup)."
+  fi
+  cp "${STAMPS}/build" "${STAMPS}/warmup"
+}
+
 # _source_install: source install/setup.bash, keeping the venv prefix on AMENT_PREFIX_PATH.
 _source_install() {
   # shellcheck disable=SC1091
@@ -269,5 +294,6 @@ ws_setup() {  # [--ray]
   _export_env
   _build
   _source_install
+  _warm_up
   if [ $((SECONDS - start)) -ge 5 ]; then say "set-up done in $((SECONDS - start)) s"; fi
 }

@@ -29,7 +29,7 @@ def assert_in_range(line):
 @pytest.mark.timeout(1000)
 def test_demo_runs_episodes_keeps_commands_in_range_and_leaves_nothing_behind(tmp_path):
     # its own process group, killed whole if it hangs: no node may outlive the test (the
-    # first start after a build compiles the agent's numba code: minutes on a busy machine)
+    # set-up after a build compiles the agents' numba code first: minutes on a busy machine)
     process = subprocess.Popen(
         [str(WS_ROOT / "scripts" / "demo.sh"), "--agent", "qlearner", "--episodes", "2",
          "--seed", "3", "--out", str(tmp_path)],
