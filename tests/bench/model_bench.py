@@ -26,6 +26,13 @@ in ``--cache``, the model is trained step by step as the agent does:
   ``query_packed`` in a compiled loop (as the planner calls it; with and without a
   scratch), ``query_packed`` from Python, and the public ``FactoredModel.query``.
 
+``gil``: how long the model's training holds the GIL. The model is trained step by step on
+a texplore trajectory (as ``texplore``, from ``--cache``) while a ticker thread asks to wake
+every millisecond; the ticker's lateness (wake time minus the time it asked for) is printed
+at its median, 99th percentile and maximum, with training and without (the ticker alone),
+and the mean update. A Python-heavy update keeps the ticker waiting up to the interpreter's
+switch interval (5 ms); compiled code that releases the GIL does not.
+
 ``c45``: one C4.5 tree at 1000 examples of a noisy task: microseconds per predict and per
 add; then full builds on Mountain Car-like data whose outputs are all distinct (as a
 continuous feature's changes are for the texplore default, C4.5): CPU ms per build and the
@@ -33,6 +40,7 @@ process's peak RSS after it.
 
     python tests/bench/model_bench.py random --sizes 100 1000 10000
     python tests/bench/model_bench.py texplore --steps 2000 --rollouts 30 --cache /tmp/traj
+    python tests/bench/model_bench.py gil --steps 2000 --rollouts 30 --cache /tmp/traj
     python tests/bench/model_bench.py c45
 """
 
@@ -40,6 +48,7 @@ from __future__ import annotations
 
 import argparse
 import pickle
+import threading
 import time
 from pathlib import Path
 
@@ -370,6 +379,56 @@ def run_texplore(args: argparse.Namespace) -> None:
                   f"{r['public_us'] / r['compiled_us']:8.2f}")
 
 
+def ticker_lateness(stop: threading.Event, out: list[float]) -> None:
+    """Sleep 1 ms at a time until ``stop``; append each wake-up's lateness (seconds)."""
+    while not stop.is_set():
+        due = time.perf_counter() + 0.001
+        time.sleep(0.001)
+        out.append(time.perf_counter() - due)
+
+
+def gil_row(name: str, desc, log, train: bool) -> dict[str, float]:
+    """Train on ``log`` (or sleep as long) beside a 1 kHz ticker; return its lateness."""
+    _, learner, history, _ = TEXPLORE_CASES[name]
+    model = FactoredModel(desc, learner=learner, n_trees=5, history=history, seed=0)
+    lateness: list[float] = []
+    stop = threading.Event()
+    ticker = threading.Thread(target=ticker_lateness, args=(stop, lateness), daemon=True)
+    updates = []
+    ticker.start()
+    start = time.perf_counter()
+    for e, h in log:
+        if train:
+            t0 = time.perf_counter()
+            model.update([e], [h])
+            model.packed  # noqa: B018 (publish)
+            updates.append(time.perf_counter() - t0)
+        elif time.perf_counter() - start > 5.0:
+            break
+        else:
+            time.sleep(0.002)
+    stop.set()
+    ticker.join()
+    late = np.array(lateness) * 1e3
+    return {"p50": float(np.median(late)), "p99": float(np.percentile(late, 99)),
+            "max": float(late.max()), "ticks": late.size,
+            "update_ms": 1e3 * float(np.mean(updates)) if updates else 0.0}
+
+
+def run_gil(args: argparse.Namespace) -> None:
+    """Print the ticker's lateness beside training, per domain, and alone."""
+    cache = Path(args.cache) if args.cache else None
+    print(f"{'domain':10} {'training':8} {'ticks':>6} {'p50 ms':>7} {'p99 ms':>7} "
+          f"{'max ms':>7} {'update ms':>9}")
+    for name in args.domains:
+        desc, log = trajectory(name, args.steps, args.rollouts, cache)
+        gil_row(name, desc, log[:50], True)  # compile (or load) first
+        for train in (False, True):
+            r = gil_row(name, desc, log, train)
+            print(f"{name:10} {'yes' if train else 'no':8} {r['ticks']:6d} {r['p50']:7.3f} "
+                  f"{r['p99']:7.3f} {r['max']:7.2f} {r['update_ms']:9.2f}", flush=True)
+
+
 def run_c45(args: argparse.Namespace) -> None:
     """Time one C4.5 tree's predict and add at 1000 examples of a noisy task."""
     rng = np.random.default_rng(8)
@@ -428,9 +487,18 @@ def main() -> None:
                           "read after (default: none, record every time)")
     tex.add_argument("--domains", nargs="+", default=list(TEXPLORE_CASES),
                      choices=list(TEXPLORE_CASES), help="domains to run (default: all)")
+    gil = parts.add_parser("gil", help="a 1 kHz ticker's lateness while the model trains")
+    gil.add_argument("--steps", type=int, default=2000,
+                     help="steps of each recorded trajectory (default: %(default)s)")
+    gil.add_argument("--rollouts", type=int, default=30,
+                     help="UCT rollouts per action while recording (default: %(default)s)")
+    gil.add_argument("--cache", default="",
+                     help="directory of recorded trajectories, as for texplore (default: none)")
+    gil.add_argument("--domains", nargs="+", default=list(TEXPLORE_CASES),
+                     choices=list(TEXPLORE_CASES), help="domains to run (default: all)")
     parts.add_parser("c45", help="one C4.5 tree's predict and add")
     args = parser.parse_args()
-    {"texplore": run_texplore, "c45": run_c45}.get(args.part, run_random)(
+    {"texplore": run_texplore, "c45": run_c45, "gil": run_gil}.get(args.part, run_random)(
         args if args.part else parser.parse_args(["random"])
     )
 
