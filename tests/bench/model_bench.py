@@ -471,31 +471,26 @@ def main() -> None:
     random_part.add_argument("--domains", nargs="+", default=["fuelworld", "car2to7"],
                              choices=["fuelworld", "car2to7"],
                              help="domains to run (default: %(default)s)")
-    tex = parts.add_parser("texplore", help="change table and costs on texplore trajectories")
-    tex.add_argument("--steps", type=int, default=2000,
-                     help="steps of each recorded trajectory (default: %(default)s)")
-    tex.add_argument("--rollouts", type=int, default=30,
-                     help="UCT rollouts per action while recording (default: %(default)s)")
+    recorded = argparse.ArgumentParser(add_help=False)  # the texplore trajectories' options
+    recorded.add_argument("--steps", type=int, default=2000,
+                          help="steps of each recorded trajectory (default: %(default)s)")
+    recorded.add_argument("--rollouts", type=int, default=30,
+                          help="UCT rollouts per action while recording (default: %(default)s)")
+    recorded.add_argument("--cache", default="",
+                          help="directory of recorded trajectories, written on the first run "
+                               "and read after (default: none, record every time)")
+    recorded.add_argument("--domains", nargs="+", default=list(TEXPLORE_CASES),
+                          choices=list(TEXPLORE_CASES), help="domains to run (default: all)")
+    tex = parts.add_parser("texplore", parents=[recorded],
+                           help="change table and costs on texplore trajectories")
     tex.add_argument("--sizes", type=int, nargs="+", default=[300, 2000],
                      help="experience counts at which the costs are measured "
                           "(default: %(default)s)")
     tex.add_argument("--probe-states", type=int, default=150,
                      help="visited states whose predictions are probed after every update "
                           "(default: %(default)s)")
-    tex.add_argument("--cache", default="",
-                     help="directory of recorded trajectories, written on the first run and "
-                          "read after (default: none, record every time)")
-    tex.add_argument("--domains", nargs="+", default=list(TEXPLORE_CASES),
-                     choices=list(TEXPLORE_CASES), help="domains to run (default: all)")
-    gil = parts.add_parser("gil", help="a 1 kHz ticker's lateness while the model trains")
-    gil.add_argument("--steps", type=int, default=2000,
-                     help="steps of each recorded trajectory (default: %(default)s)")
-    gil.add_argument("--rollouts", type=int, default=30,
-                     help="UCT rollouts per action while recording (default: %(default)s)")
-    gil.add_argument("--cache", default="",
-                     help="directory of recorded trajectories, as for texplore (default: none)")
-    gil.add_argument("--domains", nargs="+", default=list(TEXPLORE_CASES),
-                     choices=list(TEXPLORE_CASES), help="domains to run (default: all)")
+    parts.add_parser("gil", parents=[recorded],
+                     help="a 1 kHz ticker's lateness while the model trains")
     parts.add_parser("c45", help="one C4.5 tree's predict and add")
     args = parser.parse_args()
     {"texplore": run_texplore, "c45": run_c45, "gil": run_gil}.get(args.part, run_random)(

@@ -64,6 +64,16 @@ class FlatTree:
         """Return an independent copy."""
         return FlatTree(**{name: getattr(self, name).copy() for name in self.__dataclass_fields__})
 
+    def counts_only_differ(self, other: FlatTree | None) -> bool:
+        """Return True if ``other`` shares this tree's nodes and outcomes (the same arrays).
+
+        Such trees differ at most in their counts: an example absorbed into its leaf
+        replaces a tree by one with new ``leaf_n`` and ``counts`` and the rest shared.
+        """
+        return (other is not None and other.feature is self.feature
+                and other.threshold is self.threshold and other.start is self.start
+                and other.values is self.values and other.coef is self.coef)
+
     def find_leaf(self, x: np.ndarray) -> int:
         """Return the index of the leaf that ``x`` reaches."""
         return int(
@@ -113,11 +123,7 @@ def tree_change(
         if a count reaches ``count_cap`` in one tree and not in the other); else
         ``Change.NONE``.
     """
-    if (new.feature is old.feature and new.threshold is old.threshold
-            and new.start is old.start and new.values is old.values
-            and new.coef is old.coef):
-        # The same splits and outcomes, other counts (an example absorbed into its leaf):
-        # compare leaf by leaf, without tracking regions.
+    if new.counts_only_differ(old):  # compare leaf by leaf, without tracking regions
         return Change(_leafwise_change(new.leaf_n, new.counts, old.leaf_n, old.counts,
                                        new.start, linear, tol, count_cap, threshold))
     code = _tree_change(
@@ -151,13 +157,22 @@ def _leafwise_change(
             for k in range(start[j], start[j + 1]):
                 if abs(a_counts[k] / a_total - b_counts[k] / b_total) > tol:
                     return 1
-        if count_cap > 0:
-            n_a, n_b = a_leaf_n[j], b_leaf_n[j]
-            if threshold:
-                counts_differ |= (n_a >= count_cap) != (n_b >= count_cap)
-            else:
-                counts_differ |= min(n_a, count_cap) != min(n_b, count_cap)
+        counts_differ |= _counts_differ(a_leaf_n[j], b_leaf_n[j], count_cap, threshold)
     return 2 if counts_differ else 0
+
+
+@numba.njit(nogil=True, cache=True, inline="always")
+def _counts_differ(n_a, n_b, count_cap, threshold):  # pragma: no cover (compiled)
+    """Return True if two leaf counts differ below ``count_cap`` (see :func:`tree_change`).
+
+    With ``threshold``: if one reaches ``count_cap`` and the other does not; ``count_cap``
+    0: never.
+    """
+    if count_cap <= 0:
+        return False
+    if threshold:
+        return (n_a >= count_cap) != (n_b >= count_cap)
+    return min(n_a, count_cap) != min(n_b, count_cap)
 
 
 @numba.njit(nogil=True, cache=True)
@@ -293,12 +308,7 @@ def _tree_change(
                                     b_start[jb], b_start[jb + 1], b_values, b_counts)
             if gap > tol:
                 return 1
-            if count_cap > 0:
-                n_a, n_b = a_leaf_n[ja], b_leaf_n[jb]
-                if threshold:
-                    counts_differ |= (n_a >= count_cap) != (n_b >= count_cap)
-                else:
-                    counts_differ |= min(n_a, count_cap) != min(n_b, count_cap)
+            counts_differ |= _counts_differ(a_leaf_n[ja], b_leaf_n[jb], count_cap, threshold)
             continue
         # Split on the test of ``a`` (or of ``b`` once ``a`` is at a leaf); when both
         # nodes hold the same test, both descend together.

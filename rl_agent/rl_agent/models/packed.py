@@ -171,10 +171,7 @@ class Packer:
         n_leaves = tree.n_leaves
         start = tree.start[: n_leaves + 1]
         sizes = np.diff(start)
-        last = self._trees[i]
-        if (last is not None and last.feature is tree.feature and last.start is tree.start
-                and last.values is tree.values and last.coef is tree.coef):
-            # only counts differ (an absorbed example): keep the nodes and the outcomes
+        if tree.counts_only_differ(self._trees[i]):  # keep the nodes and the outcomes
             self._trees[i] = tree
             self._floats[0][i] = tree.leaf_n.astype(np.float64)
             if discrete and tree.values.size:
