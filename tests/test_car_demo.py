@@ -5,10 +5,12 @@ node with other parameters (docs/car_interface.md has its learning figures).
 """
 
 import csv
+import json
 import os
 import re
 import signal
 import subprocess
+import sys
 
 import pytest
 
@@ -18,6 +20,9 @@ from rl_common.testing import NodeProcess, executable
 SIM_CAR = executable("car_interface", "sim_car")
 INTERFACE = executable("car_interface", "car_interface")
 AGENT = executable("rl_agent", "agent")
+#: The demo's agent (car_demo.launch.py's AGENT, scripts/demo.sh's options).
+CAR_AGENT = {"model": "m5tree", "history": 2, "planner": "paralleluct", "actrate": 10.0,
+             "immediate": True, "bins": "12,120,4,10"}
 RANGE = r"throttle ([\d.]+)-([\d.]+), brake ([\d.]+)-([\d.]+)"
 
 
@@ -80,3 +85,60 @@ def test_interface_commands_the_safe_state_on_stale_sensors_and_on_ctrl_c():
         assert interface.wait(20) == 0
     assert "safe state (shutdown): throttle 0, brake 0.5" in interface.output
     assert "Traceback" not in interface.output + car.output
+
+
+#: In a fresh process: warm the agent up as its node does, then run it on the car for a few
+#: episodes and print the numba functions that compiled (or loaded) anything more.
+COMPILED_AFTER_WARM_UP = """
+import json, sys, time
+from numba.core.dispatcher import Dispatcher
+from rl_agent.registry import make_agent
+from rl_agent.warmup import warm_up_agent
+from rl_env.registry import make
+
+def signatures():
+    return {f"{name}.{attr}": len(value.signatures)
+            for name, module in list(sys.modules.items()) if name.startswith("rl_agent")
+            for attr, value in vars(module).items() if isinstance(value, Dispatcher)}
+
+options = json.loads(sys.argv[1])
+warm_up_agent("texplore", options)
+before = signatures()
+env = make("car2to5", seed=1)
+agent = make_agent("texplore", env.description, seed=2, **options)
+agent.seed_with(env.seed_experiences())
+action = agent.first_action(env.sensation())
+for step in range(1, 61):
+    reward = env.apply(action)
+    if step % 20:
+        action = agent.next_action(reward, env.sensation())
+    else:
+        agent.truncate(reward, env.sensation())
+        env.reset()
+        action = agent.first_action(env.sensation())
+    time.sleep(0.02)
+agent.close()
+print(json.dumps({k: n for k, n in signatures().items() if n != before.get(k, 0)}))
+"""
+
+
+def test_the_car_agents_warm_up_compiles_all_it_runs_on_the_car():
+    # what the warm-up left out compiles during episode 1 (a first run after a build: model
+    # updates of seconds, late actions)
+    result = subprocess.run(
+        [sys.executable, "-c", COMPILED_AFTER_WARM_UP, json.dumps(CAR_AGENT)],
+        capture_output=True, text=True, timeout=900,
+    )
+    assert result.returncode == 0, result.stderr
+    assert json.loads(result.stdout.splitlines()[-1]) == {}
+
+
+def test_agent_node_compiles_its_agent_before_it_subscribes(tmp_path):
+    # a cold numba cache, as after `colcon build` alone: one line says the node compiled,
+    # and how long it took, before it waits for an environment (then it answers at once)
+    command = [AGENT, "--ros-args", "-p", "agent:=qlearner"]
+    with NodeProcess(command, env={"NUMBA_CACHE_DIR": str(tmp_path)}) as agent:
+        agent.wait_for(r"waiting for an environment", timeout=300)
+        compiled = agent.wait_for(r"'qlearner': compiled its code in [\d.]+ s before subscribing")
+        assert agent.output.index(compiled[0]) < agent.output.index("waiting for an environment")
+    assert any(tmp_path.rglob("*.nbi"))

@@ -20,6 +20,10 @@ give the same specialisations as the real domains. Each stage prints one line on
     python -m rl_agent.warmup --list       # the stages' names
     python -m rl_agent.warmup --stage uct  # some stages only
 
+The agent node runs :func:`warm_up_agent` before it subscribes: its own agent, with its
+options, for a few steps on a made-up domain, so that a run started without the set-up's
+warm-up (a build by colcon alone) compiles before its first state, not during episode 1.
+
 Exit codes: 0 done, 1 a stage failed (its traceback on stderr), 2 bad arguments.
 """
 
@@ -29,8 +33,8 @@ import argparse
 import sys
 import time
 import traceback
-from collections.abc import Callable, Sequence
-from typing import TextIO
+from collections.abc import Callable, Mapping, Sequence
+from typing import Any, TextIO
 
 import numpy as np
 
@@ -41,7 +45,7 @@ from rl_agent.models.model import Model
 from rl_agent.models.packed import query_packed
 from rl_agent.planners.base import Discretizer
 from rl_agent.planners.uct import UCT
-from rl_agent.registry import make_agent
+from rl_agent.registry import AGENTS, make_agent
 from rl_common import Agent, EnvDescription, Experience
 
 #: A discrete domain shaped like Taxi: 4 integer features, 6 actions, episodic, stochastic.
@@ -284,6 +288,46 @@ STAGES: tuple[tuple[str, str, Callable[[], None]], ...] = (
     ("tabular", "R-MAX and the tabular planners (vi, pi, sweeping, mbs)", warm_tabular),
     ("modelfree", "Q-learning, Sarsa and Dyna", warm_model_free),
 )
+
+
+#: The stages each agent's code needs (by registry name; the others need none).
+TREE_STAGES = ("c45", "m5", "learners", "combinations", "exploration", "uct", "realtime",
+               "sequential")
+AGENT_STAGES: dict[str, tuple[str, ...]] = {
+    "qlearner": ("modelfree",), "sarsa": ("modelfree",), "dyna": ("modelfree",),
+    "rmax": ("tabular", "uct"), "modelbased": TREE_STAGES, "texplore": TREE_STAGES,
+}
+#: The agent node's warm-up acts at least this fast (Hz): a slow ``actrate`` compiles nothing
+#: more, it only waits longer for each action.
+WARM_UP_ACTRATE = 50.0
+
+
+def warm_up_agent(name: str, options: Mapping[str, Any]) -> float:
+    """Compile (or load from numba's cache) agent ``name``'s code; return the seconds taken.
+
+    Runs the stages of :data:`AGENT_STAGES` for ``name``, then drives the agent built with
+    ``options`` for a few steps on a made-up domain (5 actions, as many features as ``bins``
+    lists, else 4: compiled code depends on the argument types, not on the sizes), with
+    ``actrate`` raised to :data:`WARM_UP_ACTRATE`. An agent that loads a file when it is
+    built is not driven.
+
+    Raises:
+        ValueError, TypeError: for options :func:`rl_agent.registry.make_agent` rejects.
+    """
+    start = time.perf_counter()
+    for stage, _, run in STAGES:
+        if stage in AGENT_STAGES.get(name, ()):
+            run()
+    if not AGENTS[name].file_option:
+        bins = str(options.get("bins", ""))
+        features = len(bins.split(",")) if bins else CONTINUOUS.num_states
+        description = EnvDescription(5, np.zeros(features), np.full(features, 10.0), 0.0,
+                                     120.0, False, True, "warm-up stand-in")
+        chosen = {**options, "seed": 0}
+        if "actrate" in chosen:
+            chosen["actrate"] = max(float(chosen["actrate"]), WARM_UP_ACTRATE)
+        _drive(make_agent(name, description, **chosen), description, 5)
+    return time.perf_counter() - start
 
 
 def warm_up(names: Sequence[str] | None = None, *, out: TextIO | None = None) -> float:

@@ -35,6 +35,7 @@ from rl_agent.agents.model_based import ModelBasedAgent
 from rl_agent.agents.persistence import SaveDirectory
 from rl_agent.realtime import RealTimeStats
 from rl_agent.registry import AGENTS, agent_options, check_agent, make_agent
+from rl_agent.warmup import warm_up_agent
 from rl_common import Agent, EnvDescription, Experience
 from rl_common.options import OptionSpec, describe, describe_shared
 from rl_common.ros import (
@@ -251,6 +252,11 @@ class AgentNode(Node):
         reject_unknown_parameters(self)
         check_agent(self.agent_name, **self.options)
         self._accept_runtime_parameters()
+        seconds = warm_up_agent(self.agent_name, self.options)  # not during episode 1
+        self.get_logger().info(
+            f"agent {self.agent_name!r}: compiled its code in {seconds:.1f} s before "
+            "subscribing (numba: a minute or more on the first run after a build, then cached)"
+        )
 
         self.agent: Agent | None = None
         self.description: EnvDescription | None = None
