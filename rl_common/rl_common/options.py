@@ -7,6 +7,7 @@ hints and defaults; registries, ROS parameters and command-line flags all derive
 from __future__ import annotations
 
 import inspect
+import math
 import re
 import typing
 from collections.abc import Callable, Collection, Mapping
@@ -100,8 +101,12 @@ def lookup(table: Mapping[str, T], name: str, what: str) -> T:
 def coerce(option: OptionSpec, value: Any, owner: str) -> Any:
     """Return ``value`` checked against ``option`` (an int is accepted for a float).
 
+    A float option must be finite: no option takes NaN, and none needs an infinity (where
+    an option can be off, 0 or -1 says so).
+
     Raises:
         TypeError: if the value has the wrong type.
+        ValueError: if a float value is NaN or infinite.
     """
     if value is None and option.optional:
         return None
@@ -119,6 +124,8 @@ def coerce(option: OptionSpec, value: Any, owner: str) -> Any:
             f"option {option.name!r} of {owner} must be {option.type.__name__}, "
             f"got {type(value).__name__} {value!r}"
         )
+    if option.type is float and not math.isfinite(value):
+        raise ValueError(f"option {option.name!r} of {owner} must be finite, got {value!r}")
     return value
 
 
@@ -126,7 +133,8 @@ def validate(specs: Mapping[str, OptionSpec], options: Mapping[str, Any], owner:
     """Return ``options`` checked against ``specs``, keyed by constructor argument name.
 
     Raises:
-        ValueError: if an option is unknown (the message lists the valid ones).
+        ValueError: if an option is unknown (the message lists the valid ones) or a float
+            option is not finite.
         TypeError: if an option has the wrong type.
     """
     unknown = sorted(set(options) - set(specs))

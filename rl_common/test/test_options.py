@@ -43,6 +43,9 @@ def test_validate_accepts_and_converts():
         ({"count": True}, TypeError, "must be int"),
         ({"rate": "fast"}, TypeError, "must be float"),
         ({"count": None}, TypeError, "must be int"),
+        ({"rate": float("nan")}, ValueError, "'rate' of thing must be finite, got nan"),
+        ({"rate": float("inf")}, ValueError, "'rate' of thing must be finite, got inf"),
+        ({"rate": -float("inf")}, ValueError, "must be finite, got -inf"),
     ],
 )
 def test_validate_rejects(options, error, match):

@@ -221,7 +221,7 @@ def misfit(
 
 def _non_negative(name: str) -> Callable[[Any], None]:
     def check(value: Any) -> None:
-        if value < 0:
+        if not value >= 0:  # also NaN (coerce refuses it first)
             raise ValueError(f"{name} must be >= 0, got {value}")
 
     return check
