@@ -1,9 +1,12 @@
 """The env node over ROS 2, driven by a scripted agent in the test process."""
 
+import math
 import time
 from collections import deque
 
 import pytest
+from rclpy.parameter import Parameter
+from rclpy.parameter_client import AsyncParameterClient
 from scripted_agent import ScriptedAgent
 
 from conftest import WS_ROOT
@@ -119,12 +122,43 @@ def test_parameters_from_a_yaml_file(agent):
         ({"env": "fuelworld", "highvar": "maybe"}, "highvar"),
         ({"gym_id": "NoSuchEnv-v9"}, "cannot make Gymnasium environment 'NoSuchEnv-v9'"),
         ({"gym_id": "Pendulum-v1"}, "action space must be Discrete"),
+        ({"resend_period": ".inf"}, "option 'resend_period' of the env node must be finite"),
+        ({"resend_period": ".nan"}, "option 'resend_period' of the env node must be finite"),
+        ({"resend_period": "1.0e+10"}, "resend_period must be 0 (never re-send) or 0.001 to "
+                                       "86400 seconds, got 1e+10"),
+        ({"resend_period": "1.0e-12"}, "resend_period must be 0 (never re-send)"),
+        ({"resend_period": -1}, "resend_period must be 0 (never re-send)"),
     ],
 )
 def test_bad_parameters(params, message):
     with env_node(**params) as env:
         assert env.wait(20) == 2
     assert message in env.output and "Traceback" not in env.output
+
+
+def set_parameters(agent, **values):
+    """Set parameters of the env node from the scripted agent's node; return the results."""
+    client = AsyncParameterClient(agent.node, "rl_env")
+    agent.spin_until(lambda: client.wait_for_services(timeout_sec=0.0), what="rl_env services")
+    future = client.set_parameters([Parameter(k, value=v) for k, v in values.items()])
+    agent.spin_until(future.done, timeout=10.0, what="the answer to a parameter change")
+    return future.result().results
+
+
+def test_bad_run_time_resend_periods_are_refused_and_the_node_stays_up(agent):
+    with env_node(env="taxi", stochastic="false", seed=5) as env:
+        start, _, _ = agent.connect()
+        bad = [math.inf, math.nan, 1.0e10, 1.0e-12, -0.5]
+        for value in bad:
+            (result,) = set_parameters(agent, resend_period=value)
+            assert not result.successful and "resend_period" in result.reason, result.reason
+        assert env.output.count("rejected a parameter change: ") == len(bad), env.output
+        assert agent.act(PUTDOWN)[1] == -10.0  # still serving
+        for good in (0.25, 0.0, 86400.0, 0.5):
+            (result,) = set_parameters(agent, resend_period=good)
+            assert result.successful, result.reason
+        env.wait_for("parameter resend_period set to 0.5")
+        assert env.proc.poll() is None and "Traceback" not in env.output
 
 
 def test_gymnasium_environment_served_over_ros():

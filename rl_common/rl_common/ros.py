@@ -208,6 +208,7 @@ def declare_options(
 
     Raises:
         TypeError: if a value has the wrong type.
+        ValueError: if a float value is NaN or infinite.
     """
     values = {}
     for name, spec in specs.items():
@@ -254,26 +255,35 @@ def accept_runtime_parameters(
     """Apply parameter changes at run time to ``runtime`` parameters, refuse all others.
 
     Every parameter of a request is checked before any is applied, so a request is taken
-    whole or refused whole; a refusal gives the reason (``ros2 param set`` prints it).
+    whole or refused whole; a refusal gives the reason (``ros2 param set`` prints it) and
+    is logged, one line. An apply that raises all the same refuses the request and never
+    ends the node: the parameters of the request applied before it get their values back.
     """
+
+    def refuse(reason: str) -> SetParametersResult:
+        node.get_logger().warning(f"rejected a parameter change: {reason}")
+        return SetParametersResult(successful=False, reason=reason)
 
     def on_set(params: list[Parameter]) -> SetParametersResult:
         values = []
         for param in params:
             entry = runtime.get(param.name)
             if entry is None:
-                return SetParametersResult(
-                    successful=False,
-                    reason=f"{param.name} cannot change while {owner} runs; restart it",
-                )
+                return refuse(f"{param.name} cannot change while {owner} runs; restart it")
             try:
                 value = coerce(entry.spec, param.value, owner)
                 entry.check(value)
             except (TypeError, ValueError) as exc:
-                return SetParametersResult(successful=False, reason=str(exc))
+                return refuse(str(exc))
             values.append((entry, value))
+        for i, (entry, value) in enumerate(values):
+            try:
+                entry.apply(value)
+            except Exception as exc:  # raised into rclpy, it would end the node
+                for done, _ in values[:i]:
+                    done.apply(coerce(done.spec, node.get_parameter(done.spec.name).value, owner))
+                return refuse(f"{entry.spec.name} {value!r} cannot be applied: {exc}")
         for entry, value in values:
-            entry.apply(value)
             node.get_logger().info(f"parameter {entry.spec.name} set to {value!r}")
         return SetParametersResult(successful=True)
 

@@ -80,11 +80,15 @@ MAX_STEPS = OptionSpec(
     "experiment runner ends the episode; -1: the runner's cap of the domain (1000, 100 for "
     "the car tasks, none for lightworld, stocks and Gymnasium); 0: no cap.",
 )
+#: Bounds of a ``resend_period`` that is not 0, in seconds: a shorter one busies the node
+#: for nothing (1e-12 made a 0 ns timer that took half a core), a longer one re-sends too
+#: late to help.
+RESEND_BOUNDS = (0.001, 86400.0)
 RESEND_PERIOD = OptionSpec(
     "resend_period", float, 0.5,
     help="seconds between checks for a new subscriber of the states while waiting for an "
     "action; one that appeared gets the description, seeds and current state again (0: "
-    "never re-send).",
+    f"never re-send; otherwise between {RESEND_BOUNDS[0]:g} and {RESEND_BOUNDS[1]:g}, a day).",
 )
 
 
@@ -292,9 +296,13 @@ def check_max_steps(value: int) -> None:
 
 
 def check_resend_period(value: float) -> None:
-    """Raise ValueError unless ``value`` is a valid ``resend_period`` (>= 0)."""
-    if value < 0:
-        raise ValueError(f"resend_period must be >= 0, got {value}")
+    """Raise ValueError unless ``value`` is a valid ``resend_period`` (0, or in RESEND_BOUNDS)."""
+    low, high = RESEND_BOUNDS
+    if value != 0 and not low <= value <= high:
+        raise ValueError(
+            f"resend_period must be 0 (never re-send) or {low:g} to {high:g} seconds, "
+            f"got {value:g}"
+        )
 
 
 def main(args: list[str] | None = None) -> None:
