@@ -142,3 +142,34 @@ def test_agent_node_compiles_its_agent_before_it_subscribes(tmp_path):
         compiled = agent.wait_for(r"'qlearner': compiled its code in [\d.]+ s before subscribing")
         assert agent.output.index(compiled[0]) < agent.output.index("waiting for an environment")
     assert any(tmp_path.rglob("*.nbi"))
+
+
+def test_the_car_gets_the_interfaces_safe_state_when_the_launch_is_interrupted():
+    # ros2 launch sends SIGINT to every node at once (Ctrl-C, or the agent ended first):
+    # the car must still take the interface's last command, the safe state, before it stops
+    with NodeProcess([SIM_CAR, "--ros-args", "-p", "exit_with_commander:=true"]) as car, \
+            NodeProcess([INTERFACE, "--ros-args", "-p", "episode_steps:=20"]) as interface, \
+            NodeProcess([AGENT, "--ros-args", "-p", "agent:=qlearner"]) as agent:
+        interface.wait_for(r"\[car_interface\]: episode 1: reward", timeout=90)
+        for node in (agent, interface, car):
+            node.proc.send_signal(signal.SIGINT)
+        assert [node.wait(20) for node in (agent, interface, car)] == [0, 0, 0]
+    sent = int(interface.wait_for(r"\((\d+) sent\)")[0].rsplit("(", 1)[1].split()[0])
+    taken = car.wait_for(r"commands received: \d+")[0]
+    assert f"commands received: {2 * sent}, rejected: 0;" in taken, interface.output
+    assert taken.endswith("last command: throttle 0, brake 0.5"), car.output
+    assert "Traceback" not in interface.output + car.output
+
+
+@pytest.mark.timeout(120)
+def test_the_car_brakes_itself_when_its_commanding_node_dies():
+    # killed, the interface sends no safe state: the car must not keep its last pedals
+    with NodeProcess([SIM_CAR]) as car, \
+            NodeProcess([INTERFACE, "--ros-args", "-p", "episode_steps:=20"]) as interface, \
+            NodeProcess([AGENT, "--ros-args", "-p", "agent:=qlearner"]):
+        interface.wait_for(r"\[car_interface\]: episode 1: reward", timeout=90)
+        interface.proc.kill()
+        # DDS notices a killed process when its lease runs out (Fast DDS: 20 s)
+        car.wait_for(r"the commanding node has gone leaving throttle [\d.]+, brake [\d.]+: "
+                     r"braking \(throttle 0, brake 0.5\)", timeout=40)
+    assert car.output.endswith("last command: throttle 0, brake 0.5"), car.output

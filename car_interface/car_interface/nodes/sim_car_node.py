@@ -4,9 +4,15 @@ Run ``ros2 run car_interface sim_car --ros-args -p sensor_delay:=1``. Every 0.1 
 :class:`car_interface.sim.SimCar` (rl_env's car velocity dynamics, the release's brake lag)
 one step under the latest commands and publishes the velocity and the true pedal
 positions; a reset request puts the car back at the requested velocity. Commands out of
-range or NaN are rejected with a log line (the car keeps the previous command). With
-``exit_with_commander`` it exits once the node that published commands has gone.
-``sim_car --help`` lists every parameter.
+range or NaN are rejected with a log line (the car keeps the previous command).
+
+A car must end stopped. When the node that published commands goes away while the
+throttle is commanded above 0 or the brake below ``safe_brake``, the car commands itself
+throttle 0 and ``safe_brake`` (one log line). On SIGINT or SIGTERM it keeps running for up
+to ``stop_grace`` seconds while that node is still there, so that its last command (the car
+interface's safe state) arrives: ``ros2 launch`` interrupts every node at once. With
+``exit_with_commander`` it exits once the commanding node has gone. ``sim_car --help``
+lists every parameter.
 """
 
 from __future__ import annotations
@@ -14,8 +20,10 @@ from __future__ import annotations
 import math
 import sys
 import textwrap
+import time
 
 import rclpy
+from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from std_msgs.msg import Float32
 
@@ -24,13 +32,23 @@ from car_interface.sim import SimCar
 from car_interface.topics import CarTopics
 from rl_common.options import OptionSpec, describe, option_specs
 from rl_common.ros import declare_options, reject_unknown_parameters, run_node, stream_qos
-from rl_env.envs.carvelocity import HZ
+from rl_env.envs.carvelocity import HZ, MAX_BRAKE
 
 PARAMETERS = {
     "exit_with_commander": OptionSpec(
         "exit_with_commander", bool, False,
         help="exit when the node that published pedal commands has gone (the demo's launch "
         "file ends this way).",
+    ),
+    "stop_grace": OptionSpec(
+        "stop_grace", float, 2.0,
+        help="seconds to keep running after SIGINT or SIGTERM while the commanding node is "
+        "still there, for its last command (the car interface's safe state; 0: stop at once).",
+    ),
+    "safe_brake": OptionSpec(
+        "safe_brake", float, 0.5,
+        help="when the commanding node goes away with the throttle commanded above 0 or the "
+        "brake below this, the car commands itself throttle 0 and this brake.",
     ),
 }
 
@@ -64,8 +82,13 @@ class SimCarNode(Node):
         self.topics = CarTopics(**declare_options(self, option_specs(CarTopics), "sim_car"))
         own = declare_options(self, PARAMETERS, "sim_car")
         reject_unknown_parameters(self)
+        if not 0 <= own["stop_grace"] < math.inf:
+            raise ValueError(f"stop_grace must be >= 0 s, got {own['stop_grace']}")
+        if not 0 <= own["safe_brake"] <= MAX_BRAKE:
+            raise ValueError(f"safe_brake must be in [0, {MAX_BRAKE:g}], got {own['safe_brake']}")
         self.car = SimCar(**car_options)
         self.exit_with_commander = own["exit_with_commander"]
+        self.stop_grace, self.safe_brake = own["stop_grace"], own["safe_brake"]
         self._commanded = False
         #: lowest and highest throttle, then brake, command taken; commands received, rejected
         self.command_range = [math.inf, -math.inf, math.inf, -math.inf]
@@ -119,16 +142,52 @@ class SimCarNode(Node):
         stamp = self.get_clock().now().to_msg()
         for (pub, build), value in zip(self._pubs, reading, strict=True):
             pub.publish(build(value, stamp))
+        self._watch_commander()
+
+    def _commanders(self) -> int:
+        return self.count_publishers(self.topics.throttle_cmd_topic)
+
+    def _watch_commander(self) -> None:
+        """Note a commanding node; once it has gone, brake if it left the car driving."""
+        if self._commanders():
+            self._commanded = True
+            return
+        if not self._commanded:
+            return
+        self._commanded = False
+        car = self.car
+        if car.throttle_target > 0 or car.brake_target < self.safe_brake:
+            self.get_logger().warning(
+                f"the commanding node has gone leaving throttle {car.throttle_target:g}, brake "
+                f"{car.brake_target:g}: braking (throttle 0, brake {self.safe_brake:g})"
+            )
+            car.command(0.0, self.safe_brake)
         if self.exit_with_commander:
-            commanders = self.count_publishers(self.topics.throttle_cmd_topic)
-            if commanders:
-                self._commanded = True
-            elif self._commanded:
-                self.get_logger().info("the commanding node has gone; stopping")
-                rclpy.try_shutdown(context=self.context)
+            self.get_logger().info("the commanding node has gone; stopping")
+            rclpy.try_shutdown(context=self.context)
+
+    def _await_commander(self) -> None:
+        """Keep running up to stop_grace seconds while the commanding node is there."""
+        executor = self.executor
+        if executor is None or not self._commanders():
+            return
+        deadline = time.monotonic() + self.stop_grace
+        try:
+            while self.context.ok() and self._commanders() and time.monotonic() < deadline:
+                executor.spin_once(timeout_sec=0.05)
+        except ExternalShutdownException:
+            return
+        if self.context.ok() and self._commanders():
+            self.get_logger().warning(
+                f"stopping with the commanding node still there after {self.stop_grace:g} s"
+            )
+        elif self.context.ok():
+            self._watch_commander()
 
     def destroy_node(self) -> None:
-        """Log the commands taken (count, ranges, rejected), then close."""
+        """Wait for the commanding node's last command, log the commands taken, close."""
+        if self.context.ok() and self.stop_grace > 0:
+            self._await_commander()
         low_t, high_t, low_b, high_b = self.command_range
         self.get_logger().info(
             f"commands received: {self.received}, rejected: {self.rejected}; throttle "
