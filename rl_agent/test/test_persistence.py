@@ -235,3 +235,16 @@ def test_a_log_of_the_first_format_is_read_and_a_foreign_file_refused(tmp_path):
     (tmp_path / "experiences.log").write_bytes(b"not a log of experiences")
     with pytest.raises(ValueError, match="is not an experience log"):
         SaveDirectory(tmp_path, "qlearner", OPTIONS, DESC)
+
+
+def test_the_episodes_ended_are_kept_and_resumed(tmp_path):
+    store = SaveDirectory(tmp_path, "qlearner", OPTIONS, DESC)
+    assert store.episodes == 0
+    for number in (1, 2, 3):
+        store.end_episode(number)
+    store.close()
+    again = SaveDirectory(tmp_path, "qlearner", OPTIONS, DESC)
+    assert again.episodes == 3
+    (tmp_path / "episodes.json").write_text("[3]")
+    with pytest.raises(ValueError, match="episodes.json' is not an episode count"):
+        SaveDirectory(tmp_path, "qlearner", OPTIONS, DESC)

@@ -1,6 +1,6 @@
 """A save directory for an agent that must survive a crash: experience log plus snapshots.
 
-The directory holds three kinds of file:
+The directory holds four kinds of file:
 
 - ``run.json``: the agent's name, options (its seed included) and the environment's
   description, written once. Reopening the directory with anything else is refused.
@@ -11,6 +11,8 @@ The directory holds three kinds of file:
   its CRC-32 (the crash's) is dropped when the log is opened.
 - ``agent-K.npz``: the learned state (:meth:`rl_common.Agent.save`) after the first K
   records of the log, replaced atomically (write, fsync, rename) by each save.
+- ``episodes.json``: ``{"episodes": N}``, the number of the run's last ended episode,
+  replaced atomically at each episode's end (a resumed run numbers its episodes on).
 
 :meth:`SaveDirectory.restore` rebuilds a fresh agent of the same options: it loads the
 newest snapshot, if the agent can save and load, and replays the records after it with
@@ -46,6 +48,7 @@ _HEAD_V1 = struct.Struct("<8sI")
 _CRC = struct.Struct("<I")
 TERMINAL, SEED = 1, 2
 _SNAPSHOT = re.compile(r"agent-(\d+)\.npz")
+EPISODES = "episodes.json"
 
 
 def describe_run(name: str, options: Mapping[str, Any], description: EnvDescription) -> dict:
@@ -181,6 +184,8 @@ class SaveDirectory:
         #: the log's records (:class:`Record`) when it was opened, until
         #: :meth:`restore` replays and releases them (appended records are not kept).
         self.records = self._read_log()
+        #: the number of the run's last ended episode (0: none yet).
+        self.episodes = self._read_episodes()
         #: records in the log (opened with, plus appended).
         self.count = len(self.records)
         self._log = open(self.path / "experiences.log", "ab")  # noqa: SIM115 (kept open)
@@ -226,6 +231,24 @@ class SaveDirectory:
                 handle.truncate(offset)
                 os.fsync(handle.fileno())
         return records
+
+    def _read_episodes(self) -> int:
+        """Return the number in ``episodes.json`` (0 without the file)."""
+        path = self.path / EPISODES
+        if not path.exists():
+            return 0
+        try:
+            episodes = json.loads(path.read_text()).get("episodes")
+        except (ValueError, AttributeError):  # not JSON or not UTF-8; not an object
+            episodes = None
+        if type(episodes) is not int or episodes < 0:
+            raise ValueError(f"{str(path)!r} is not an episode count")
+        return episodes
+
+    def end_episode(self, number: int) -> None:
+        """Record that the run's episode ``number`` ended, on disk when this returns."""
+        self.episodes = int(number)
+        _write_atomically(self.path / EPISODES, json.dumps({"episodes": self.episodes}).encode())
 
     def _write(self, data: bytes) -> None:
         self._log.write(data)
