@@ -22,7 +22,8 @@
 # the car interface prints each episode's reward, control-period jitter and pedal range.
 # Exit codes: 0 done, 1 set-up failed, 2 a bad argument (or a node rejected its
 # parameters: the node's exit code), 130 Ctrl-C. ROS_DOMAIN_ID is taken from the
-# environment, else chosen at random in 1-100; discovery stays on localhost.
+# environment, else one in 1-101 that no other demo or test on this machine holds (held
+# until the demo ends: rl_common.testing's allocator); discovery stays on localhost.
 set -euo pipefail
 WS_TAG=demo
 # shellcheck source=scripts/env.sh
@@ -51,7 +52,11 @@ fi
 [[ "${seed}" =~ ^[0-9]+$ ]] || die "--seed must be a non-negative integer, got '${seed}'" 2
 
 ws_setup
-export ROS_DOMAIN_ID="${ROS_DOMAIN_ID:-$(( (RANDOM % 100) + 1 ))}"
+if [ -z "${ROS_DOMAIN_ID:-}" ]; then
+  ROS_DOMAIN_ID="$("${VENV}/bin/python" -m rl_common.testing --hold-domain-id $$)" \
+    || die "cannot choose a ROS_DOMAIN_ID (set one: ROS_DOMAIN_ID=N scripts/demo.sh)" 1
+fi
+export ROS_DOMAIN_ID
 export PYTHONUNBUFFERED=1 RCUTILS_LOGGING_BUFFERED_STREAM=0
 say "ROS_DOMAIN_ID=${ROS_DOMAIN_ID}, discovery ${ROS_AUTOMATIC_DISCOVERY_RANGE}"
 

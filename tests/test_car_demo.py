@@ -5,17 +5,19 @@ node with other parameters (docs/car_interface.md has its learning figures).
 """
 
 import csv
+import fcntl
 import json
 import os
 import re
 import signal
 import subprocess
 import sys
+import time
 
 import pytest
 
 from conftest import WS_ROOT
-from rl_common.testing import NodeProcess, executable
+from rl_common.testing import NodeProcess, executable, lock_dir
 
 SIM_CAR = executable("car_interface", "sim_car")
 INTERFACE = executable("car_interface", "car_interface")
@@ -173,3 +175,47 @@ def test_the_car_brakes_itself_when_its_commanding_node_dies():
         car.wait_for(r"the commanding node has gone leaving throttle [\d.]+, brake [\d.]+: "
                      r"braking \(throttle 0, brake 0.5\)", timeout=40)
     assert car.output.endswith("last command: throttle 0, brake 0.5"), car.output
+
+
+#: A test process whose pid is 4242 (os.getpid patched): prints its domain id, then holds it
+#: until its standard input closes.
+SAME_PID = """
+import os, sys
+os.getpid = lambda: 4242
+from rl_common.testing import isolate_ros
+print(isolate_ros(), flush=True)
+sys.stdin.read()
+"""
+
+
+def test_runs_on_one_machine_never_share_a_domain_id():
+    # two test runs whose pids were equal modulo 100 used to meet on one id; the demo
+    # draws from the same allocator (scripts/demo.sh)
+    runs = [subprocess.Popen([sys.executable, "-c", SAME_PID], stdin=subprocess.PIPE,
+                             stdout=subprocess.PIPE, text=True) for _ in range(2)]
+    owner = subprocess.Popen(["sleep", "60"])
+    try:
+        ids = [int(run.stdout.readline()) for run in runs]
+        demo = subprocess.run(
+            [sys.executable, "-m", "rl_common.testing", "--hold-domain-id", str(owner.pid)],
+            capture_output=True, text=True, timeout=30,
+        )
+        assert demo.returncode == 0, demo.stderr
+        ids.append(int(demo.stdout))
+        ids.append(int(os.environ["ROS_DOMAIN_ID"]))  # this test process's own
+        assert len(set(ids)) == 4 and all(1 <= i <= 101 for i in ids), ids
+    finally:
+        for run in runs:
+            run.communicate("")
+        owner.kill()
+        owner.wait()
+    # the demo's id is free once its process has ended (and the others' with theirs)
+    deadline = time.monotonic() + 10
+    with (lock_dir() / f"{ids[2]}.lock").open("a") as lock:
+        while True:
+            try:
+                fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)  # released on close
+                break
+            except OSError:
+                assert time.monotonic() < deadline, f"id {ids[2]} held after its owner ended"
+                time.sleep(0.1)
