@@ -190,6 +190,12 @@ def test_kill_9_then_a_restart_resumes_from_the_log(tmp_path):
             line = again.wait_for(r"resumed from .*: snapshot of \d+ experiences, \d+ "
                                   r"replayed from the log", timeout=60)[0]
             still_serving(again, env, timeout=60)
+            # the episodes are numbered on, also in RLExperimentInfo (the env's log); the
+            # kill may come between an episode's count and its log line
+            ended = max(int(n) for n, _, _ in re.findall(EPISODE, agent.output))
+            resumed = int(re.findall(EPISODE, again.output)[0][0])
+            assert ended < resumed <= ended + 2 and f"episode {resumed} next" in line
+            env.wait_for(f"episode {resumed} ended", timeout=10)
             again.proc.send_signal(signal.SIGINT)
             assert again.wait(30) == 0
         snapshot, replayed = map(int, re.findall(r"(\d+) (?:experiences|replayed)", line))
@@ -262,6 +268,33 @@ def test_a_restarted_env_keeps_the_agent_and_another_env_is_taken_when_the_first
     assert "Traceback" not in agent.output
 
 
+def test_a_stray_description_leaves_a_pair_that_pauses_alone(injector, tmp_path):
+    stray = description_to_msg(EnvDescription(3, [0.0] * 3, [1.0] * 3, 1.0, 1.0, True, False,
+                                              "intruder"))
+    with NodeProcess([ENV, *ros_args(env="taxi", seed=7, max_steps=30)]) as env:
+        env.wait_for("serving 'Taxi'")
+        params = ros_args(agent="qlearner", seed=7, max_steps=30, env_timeout=1.0,
+                          save_path=str(tmp_path / "save"))
+        with NodeProcess([AGENT, *params]) as agent:
+            still_serving(agent, env, timeout=60)
+            for attempt in range(20):  # retried: see test_bad_messages_...
+                injector.publish(RLEnvDescription, DESCRIPTION_TOPIC, stray)
+                try:
+                    agent.wait_for("refused a different description", timeout=2.0)
+                    break
+                except TimeoutError:
+                    if attempt == 19:
+                        raise
+            still_serving(agent, env)
+            os.kill(env.proc.pid, signal.SIGSTOP)  # the env pauses for 2 env_timeouts
+            time.sleep(2.0)
+            os.kill(env.proc.pid, signal.SIGCONT)
+            still_serving(agent, env)
+    assert agent.output.count("agent 'qlearner' ready") == 1, agent.output
+    for sign in ("switch", "FATAL", "Traceback"):
+        assert sign not in agent.output, agent.output
+
+
 def test_sigint_to_a_launch_like_process_group_ends_every_node_with_0(tmp_path):
     # ros2 launch: Ctrl-C reaches the whole process group, then launch signals each node
     logs = [tmp_path / "env.log", tmp_path / "agent.log"]
@@ -293,3 +326,146 @@ def test_sigint_to_a_launch_like_process_group_ends_every_node_with_0(tmp_path):
     for output in outputs:
         for sign in ("terminate called", "Traceback", "KeyboardInterrupt", "Failed to publish"):
             assert sign not in output, output
+
+
+# -- the agent node in this process, its callbacks called directly ----------------------
+
+LINE = EnvDescription(2, [0.0], [4.0], 1.0, 2.0, True, False, "line")
+STRAY = EnvDescription(3, [0.0] * 3, [1.0] * 3, 1.0, 1.0, True, False, "intruder")
+
+
+class Lines:
+    """A logger that keeps each line as (level, text)."""
+
+    def __init__(self):
+        self.lines = []
+
+    def __getattr__(self, level):
+        return lambda text: self.lines.append((level, text))
+
+    def count(self, pattern):
+        return sum(bool(re.search(pattern, text)) for _, text in self.lines)
+
+
+@pytest.fixture
+def in_process():
+    """Build AgentNodes with the given parameters; each logs into its ``log`` (Lines)."""
+    from rl_agent.nodes.agent_node import AgentNode
+
+    made = []
+
+    def make(**params):
+        if not made:
+            rclpy.init(args=ros_args(**params))
+        node = AgentNode()
+        node.log = Lines()
+        node.get_logger = lambda: node.log
+        node.infos = []
+        node._info_pub.publish = node.infos.append  # noqa: SLF001
+        made.append(node)
+        return node
+
+    yield make
+    for node in made:
+        if node.agent is not None:
+            node.destroy_node()
+    rclpy.try_shutdown()
+
+
+def seed(features, value=1.0):
+    return RLEnvSeedExperience(from_state=[value] * features, action=0,
+                               to_state=[value] * features)
+
+
+def state(*values, reward=0.0, terminal=False):
+    return RLStateReward(state=list(values), reward=reward, terminal=terminal)
+
+
+@pytest.mark.parametrize("save", [False, True])
+def test_a_stray_description_is_not_taken_when_the_served_env_pauses(in_process, tmp_path,
+                                                                       save):
+    node = in_process(agent="qlearner", env_timeout=1.0,
+                      **({"save_path": str(tmp_path / "save")} if save else {}))
+    node._on_description(description_to_msg(LINE))
+    node._on_state(state(1.0))
+    agent = node.agent
+    node._on_description(description_to_msg(STRAY))  # one foreign description
+    for _ in range(1000):  # and its (or anyone's) seeds, one line each
+        node._on_seed(seed(3))
+    node._on_state(state(2.0, reward=-1.0))  # the served env goes on
+    node._last_state_at -= 10  # then pauses for longer than env_timeout
+    node._on_timer()
+    node._on_state(state(3.0, reward=-1.0))
+    assert node.agent is agent and node.description.title == "line" and node.actions == 3
+    assert node.log.count("refused a different description") == 1
+    assert node.log.count("seed experience") == 1000, node.log.lines[-3:]
+
+
+def test_a_description_is_taken_once_a_state_that_fits_it_comes(in_process):
+    node = in_process(agent="qlearner", env_timeout=1.0)
+    node._on_description(description_to_msg(LINE))
+    node._on_state(state(1.0))
+    node._last_state_at -= 10  # the served env is silent
+    node._on_description(description_to_msg(STRAY))  # a description alone: not taken
+    node._on_timer()
+    assert node.description.title == "line"
+    node._on_state(state(0.5, 0.5, 0.5))  # its env is there: taken
+    assert node.description.title == "line"  # (by the timer)
+    node._on_timer()
+    assert node.description.title == "intruder" and node.actions == 1
+    assert node.log.count(r"switched from 'line' \(no state for 1\d\.\d s\) to 'intruder'") == 1
+
+
+def test_a_switch_learns_the_new_envs_seeds_and_drops_the_others_with_one_line(in_process):
+    node = in_process(agent="qlearner", env_timeout=1.0)
+    node._on_description(description_to_msg(LINE))
+    node._on_state(state(1.0))
+    node._last_state_at -= 10
+    for _ in range(5):
+        node._on_seed(seed(2))  # another env's still
+    node._on_description(description_to_msg(STRAY))
+    node._on_seed(seed(3))  # the new env's
+    node._on_state(state(0.5, 0.5, 0.5))
+    node._on_timer()
+    assert node.description.title == "intruder" and node.actions == 1
+    assert len(node._seen_seeds) == 1  # noqa: SLF001 (the new env's seed, learnt)
+    assert node.log.count("ignored a seed experience") == 6  # as each came
+    assert node.log.count(r"dropped 5 seed experiences that do not fit 'intruder'") == 1
+    assert len(node.log.lines) == 6 + 1 + 5, node.log.lines
+
+
+def test_with_save_path_another_env_is_refused_with_one_line_and_the_agent_goes_on(
+    in_process, tmp_path
+):
+    node = in_process(agent="qlearner", env_timeout=1.0, save_path=str(tmp_path / "save"))
+    node._on_description(description_to_msg(LINE))
+    node._on_state(state(1.0))
+    agent = node.agent
+    node._last_state_at -= 10
+    node._on_description(description_to_msg(STRAY))
+    node._on_state(state(0.5, 0.5, 0.5))
+    node._on_timer()  # due, but the save directory holds the line's run
+    errors = [text for level, text in node.log.lines if level == "error"]
+    assert errors[-1].startswith("cannot switch from 'line' to 'intruder': save_path ")
+    assert "holds another run" in errors[-1] and "still serving 'line'" in errors[-1]
+    node._on_timer()
+    assert node.log.count("cannot switch") == 1
+    node._on_state(state(2.0, reward=-1.0))
+    assert node.agent is agent and node.store is not None and node.actions == 2
+
+
+def test_a_resumed_agent_goes_on_numbering_its_episodes(in_process, tmp_path):
+    params = dict(agent="qlearner", save_path=str(tmp_path / "save"))
+    first = in_process(**params)
+    first._on_description(description_to_msg(LINE))
+    for _ in range(2):
+        first._on_state(state(1.0))
+        first._on_state(state(2.0, reward=1.0, terminal=True))
+    first._on_state(state(1.0))  # episode 3 under way
+    first.destroy_node()
+    again = in_process(**params)
+    again._on_description(description_to_msg(LINE))
+    again._on_state(state(1.0))
+    again._on_state(state(2.0, reward=1.0, terminal=True))
+    assert [i.episode_number for i in first.infos + again.infos] == [1, 2, 3]
+    assert again.log.count(r"^Episode 3 reward: 1 \(1 actions\)$") == 1

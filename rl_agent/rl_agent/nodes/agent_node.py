@@ -32,7 +32,7 @@ import rclpy
 from rclpy.node import Node
 
 from rl_agent.agents.model_based import ModelBasedAgent
-from rl_agent.agents.persistence import SaveDirectory
+from rl_agent.agents.persistence import Restored, SaveDirectory
 from rl_agent.realtime import RealTimeStats
 from rl_agent.registry import AGENTS, agent_options, check_agent, make_agent
 from rl_agent.warmup import warm_up_agent
@@ -97,12 +97,13 @@ PARAMETERS = {
     "env_timeout": OptionSpec(
         "env_timeout", float, 2.0,
         help="seconds without a state after which a different description (another or a "
-        "restarted env) is taken; before that it is refused.",
+        "restarted env) is taken, once a state that fits it came; before that it is refused.",
     ),
     "save_path": OptionSpec(
         "save_path", str, "",
         help="directory of the crash-safe experience log and the saved agent; a restart "
-        "with the same directory, agent, options and environment resumes ('': none).",
+        "with the same directory, agent, options and environment resumes its learning and "
+        "episode numbers; another environment is then refused ('': none).",
     ),
     "save_period": OptionSpec(
         "save_period", float, 60.0,
@@ -263,14 +264,15 @@ class AgentNode(Node):
         self.store: SaveDirectory | None = None
         self._thread_stats: RealTimeStats | None = None  # at the last episode's end
         self._from_parameters = fixed is not None
-        self._refused: EnvDescription | None = None  # a different description, kept
+        # what did not fit the served env since its last state: maybe a successor's
+        self._candidate: EnvDescription | None = None  # a different description
         self._pending_seeds: list[Experience] = []
         self._pending_state: RLStateReward | None = None
         self._seen_seeds: set[bytes] = set()
-        self._last_state_at = time.monotonic()
+        self._last_state_at = time.monotonic()  # the served env's last state, answered
         self._prev_state: np.ndarray | None = None
         self._prev_action = 0
-        self.episode = 1
+        self.episode = self._first_episode = 1
         self.episode_reward = 0.0
         self.actions = 0
         self.total_actions = 0
@@ -334,9 +336,9 @@ class AgentNode(Node):
 
     # -- the environment --------------------------------------------------------------
 
-    def _env_silent(self) -> bool:
-        """Return True if no state was taken for env_timeout seconds (nor the agent built)."""
-        return time.monotonic() - self._last_state_at >= self.env_timeout
+    def _silence(self) -> float:
+        """Return the seconds since the served env's last state was answered."""
+        return time.monotonic() - self._last_state_at
 
     def _on_description(self, msg: RLEnvDescription) -> None:
         try:
@@ -352,70 +354,133 @@ class AgentNode(Node):
                 f"ignored the description of {description.title!r}: the environment is "
                 "described by this node's parameters (num_actions ...)"
             )
-        elif current is None or self._env_silent():
+        elif current is None:
             self._adopt(description)
         else:
-            if self._refused is None or not same_description(description, self._refused):
+            if self._candidate is None or not same_description(description, self._candidate):
                 self.get_logger().warning(
                     f"refused a different description ({description.title!r}: "
                     f"{description.num_actions} actions, {description.num_states} features) "
-                    f"while serving {current.title!r}, whose last state came less than "
-                    f"env_timeout {self.env_timeout:g} s ago; taken if no state comes for "
-                    "that long"
+                    f"while serving {current.title!r}; taken only once {current.title!r} has "
+                    f"sent no state for env_timeout {self.env_timeout:g} s and a state that "
+                    "fits the new one came"
                 )
-            self._refused = description
+            self._candidate = description
+
+    def _successor(self) -> EnvDescription | None:
+        """Return the description to switch to now, or None.
+
+        It is the different description that came since the served env's last state, if
+        a state that fits it came too (its env is there) and the served env has sent no
+        state for env_timeout seconds.
+        """
+        candidate, msg = self._candidate, self._pending_state
+        if candidate is None or msg is None or self._silence() < self.env_timeout:
+            return None
+        state, reward, _ = msg_to_state_reward(msg)  # checked as it came
+        return None if misfit(candidate, state, reward, self.tolerance) else candidate
 
     def _on_timer(self) -> None:
-        if self._refused is not None and self._env_silent():
-            refused, self._refused = self._refused, None
-            self._adopt(refused)
+        successor = self._successor()
+        if successor is not None:
+            self._switch(successor)
         if (self.store is not None and self.save_period
                 and time.monotonic() - self._saved_at >= self.save_period):
             self._save()
 
-    def _adopt(self, description: EnvDescription) -> None:
-        """Build the agent for ``description`` (closing any other), resume, play pending."""
-        self._close_agent()
-        self.description = description
-        self._refused = None
+    def _switch(self, description: EnvDescription) -> None:
+        """Serve ``description``'s env with a new agent, or say in one line why not."""
+        old, new = self.description.title, description.title
+        self._candidate = None
+        silence = self._silence()
         try:
-            self.agent = make_agent(
-                self.agent_name, description, seed=self.seed + 1, **self.options
+            built = self._build(description)
+        except NodeError as exc:
+            self.get_logger().error(
+                f"cannot switch from {old!r} to {new!r}: {exc}; still serving {old!r}"
             )
-            if self.save_path:
-                self._resume(description)
+            return
+        self.get_logger().warning(
+            f"switched from {old!r} (no state for {silence:.1f} s) to {new!r}, which sends "
+            f"states: a fresh agent (what was learnt in {old!r} is not carried over)"
+        )
+        self._serve(description, *built)
+
+    def _adopt(self, description: EnvDescription) -> None:
+        """Serve the first description.
+
+        Raises:
+            NodeError: if the agent cannot act in it or save_path cannot be resumed.
+        """
+        self._serve(description, *self._build(description))
+
+    def _build(
+        self, description: EnvDescription
+    ) -> tuple[Agent, SaveDirectory | None, Restored | None]:
+        """Return a new agent for ``description``, its save directory, what it restored.
+
+        With save_path, the directory's run is resumed into the agent.
+
+        Raises:
+            NodeError: if the agent cannot act in it, or save_path cannot be resumed (it
+                holds another run, say).
+        """
+        try:
+            agent = make_agent(self.agent_name, description, seed=self.seed + 1, **self.options)
         except (ValueError, TypeError, OSError) as exc:
             raise NodeError(
                 f"agent {self.agent_name!r} cannot act in {description.title!r}: {exc}"
             ) from None
-        self.episode, self.episode_reward, self.actions = 1, 0.0, 0
+        if not self.save_path:
+            return agent, None, None
+        options = {**self.options, "seed": self.seed}
+        k = agent.history_length if isinstance(agent, ModelBasedAgent) else 0
+        store = None
+        try:
+            store = SaveDirectory(self.save_path, self.agent_name, options, description, k)
+            return agent, store, store.restore(agent)
+        except (ValueError, OSError) as exc:
+            if store is not None:
+                store.close()
+            agent.close()
+            raise NodeError(str(exc)) from None
+
+    def _serve(
+        self,
+        description: EnvDescription,
+        agent: Agent,
+        store: SaveDirectory | None,
+        restored: Restored | None,
+    ) -> None:
+        """Serve ``description`` with ``agent`` (closing the one before); play what waits."""
+        self._close_agent()
+        self.agent, self.store, self.description = agent, store, description
+        self._seen_seeds = {_seed_key(e) for e in restored.seeds} if restored else set()
+        self._saved_at = time.monotonic()
+        self.episode = self._first_episode = (store.episodes if store else 0) + 1
+        self.episode_reward, self.actions = 0.0, 0
         self._thread_stats = None
         self._last_state_at = time.monotonic()  # a different description must wait
+        if restored and (restored.snapshot or restored.replayed or store.episodes):
+            self.get_logger().info(
+                f"resumed from {self.save_path!r}: snapshot of {restored.snapshot} "
+                f"experiences, {restored.replayed} replayed from the log; episode "
+                f"{self.episode} next"
+            )
         self.get_logger().info(
             f"environment {description.title!r}: {description.num_actions} actions, "
             f"{description.num_states} features; agent {self.agent_name!r} ready"
         )
         pending, self._pending_seeds = self._pending_seeds, []
-        for seed in pending:
-            self._take_seed(seed)
-        self._pending_seeds = []
+        dropped = sum(bool(self._take_seed(seed)) for seed in pending)
+        if dropped:
+            self.get_logger().warning(
+                f"dropped {dropped} seed experiences that do not fit {description.title!r} "
+                "(they came before it was taken)"
+            )
         if self._pending_state is not None:
             state, self._pending_state = self._pending_state, None
             self._on_state(state)
-
-    def _resume(self, description: EnvDescription) -> None:
-        """Open save_path and bring the new agent to where its log ends."""
-        options = {**self.options, "seed": self.seed}
-        k = self.agent.history_length if isinstance(self.agent, ModelBasedAgent) else 0
-        self.store = SaveDirectory(self.save_path, self.agent_name, options, description, k)
-        restored = self.store.restore(self.agent)
-        self._seen_seeds = {_seed_key(e) for e in restored.seeds}
-        self._saved_at = time.monotonic()
-        if restored.snapshot or restored.replayed:
-            self.get_logger().info(
-                f"resumed from {self.save_path!r}: snapshot of {restored.snapshot} "
-                f"experiences, {restored.replayed} replayed from the log"
-            )
 
     # -- seeds and states -------------------------------------------------------------
 
@@ -432,11 +497,16 @@ class AgentNode(Node):
                 )
                 return
             self._pending_seeds.append(experience)
-        else:
-            self._take_seed(experience)
+            return
+        why = self._take_seed(experience)
+        if why:
+            self.get_logger().error(f"ignored a seed experience: {why}")
+            if (experience.state.size != self.description.num_states
+                    and len(self._pending_seeds) < SEED_QUEUE_DEPTH):
+                self._pending_seeds.append(experience)  # maybe a successor env's
 
-    def _take_seed(self, experience: Experience) -> None:
-        """Check a seed against the environment; learn from it once, log it."""
+    def _take_seed(self, experience: Experience) -> str:
+        """Learn from a seed once if it fits the environment; return why not, or ""."""
         d = self.description
         e = experience
         why = misfit(d, e.state, e.reward, self.tolerance) or misfit(
@@ -444,20 +514,16 @@ class AgentNode(Node):
         )
         if not why and not 0 <= e.action < d.num_actions:
             why = f"action {e.action} is out of range [0, {d.num_actions})"
-        if why:
-            self.get_logger().error(f"ignored a seed experience: {why}")
-            if e.state.size != d.num_states and len(self._pending_seeds) < SEED_QUEUE_DEPTH:
-                self._pending_seeds.append(e)  # maybe another env's, for its description
-            return
         key = _seed_key(e)
-        if key in self._seen_seeds:
-            return  # re-sent by the env (a restart, or a late subscriber)
+        if why or key in self._seen_seeds:  # seen: re-sent (a restart, a late subscriber)
+            return why
         self._seen_seeds.add(key)
         learning = self.agent.learning
         if self.store is not None and learning:  # the log holds what was learnt
             self.store.append(e, seed=True)
         self.agent.seed_with([e])
         self._check_cap(learning)
+        return ""
 
     def _on_state(self, msg: RLStateReward) -> None:
         if self.agent is None or self.description is None:
@@ -471,10 +537,16 @@ class AgentNode(Node):
         why = misfit(self.description, state, reward, self.tolerance)
         if why:
             self.get_logger().error(f"ignored a state message: {why}")
-            if self._refused is not None:
-                self._pending_state = msg  # maybe the refused env's, for when it is taken
+            self._pending_state = msg  # maybe a successor env's
             return
-        self._last_state_at = time.monotonic()
+        # the served env is alive: what did not fit it is not a successor's
+        self._candidate, self._pending_state = None, None
+        self._pending_seeds.clear()
+        self._step(state, reward, terminal, msg.truncated)
+        self._last_state_at = time.monotonic()  # its silence counts from the answer
+
+    def _step(self, state: np.ndarray, reward: float, terminal: bool, cut: bool) -> None:
+        """Answer the served env's state (``cut``: the message's truncated flag)."""
         if self.actions == 0:
             if terminal:
                 self.get_logger().warning("the start state is terminal; asking for a reset")
@@ -484,7 +556,7 @@ class AgentNode(Node):
             return
         self.episode_reward += reward
         # a time limit's cut (the env's, or this node's max_steps) is not a terminal state
-        truncated = (terminal and msg.truncated) or (
+        truncated = (terminal and cut) or (
             not terminal and bool(self.episode_cap) and self.actions >= self.episode_cap
         )
         experience = Experience(
@@ -555,16 +627,19 @@ class AgentNode(Node):
             )
 
     def _end_episode(self) -> None:
+        self._info_pub.publish(
+            experiment_info_to_msg(self.episode, self.episode_reward, self.actions)
+        )
+        if self.store is not None:  # before the log line: a kill after it numbers on
+            self.store.end_episode(self.episode)
         self.get_logger().info(
             f"Episode {self.episode} reward: {self.episode_reward:g} ({self.actions} actions)"
         )
         self._report_threads()
-        self._info_pub.publish(
-            experiment_info_to_msg(self.episode, self.episode_reward, self.actions)
-        )
         self._reported_at = time.monotonic()
-        if self.max_episodes and self.episode >= self.max_episodes:
-            self.get_logger().info(f"finished {self.episode} episodes")
+        ended = self.episode - self._first_episode + 1  # `episodes` counts this process's
+        if self.max_episodes and ended >= self.max_episodes:
+            self.get_logger().info(f"finished {ended} episodes")
             rclpy.try_shutdown(context=self.context)
         self.episode += 1
         self.episode_reward, self.actions = 0.0, 0
