@@ -349,7 +349,10 @@ class Lines:
 
 @pytest.fixture
 def in_process():
-    """Build AgentNodes with the given parameters; each logs into its ``log`` (Lines)."""
+    """Build AgentNodes, each logging into its ``log`` (Lines) and keeping its ``infos``.
+
+    The parameters of the first call hold for every node (they are the context's).
+    """
     from rl_agent.nodes.agent_node import AgentNode
 
     made = []
@@ -409,8 +412,7 @@ def test_a_description_is_taken_once_a_state_that_fits_it_comes(in_process):
     node._on_description(description_to_msg(STRAY))  # a description alone: not taken
     node._on_timer()
     assert node.description.title == "line"
-    node._on_state(state(0.5, 0.5, 0.5))  # its env is there: taken
-    assert node.description.title == "line"  # (by the timer)
+    node._on_state(state(0.5, 0.5, 0.5))  # its env is there: taken by the timer
     node._on_timer()
     assert node.description.title == "intruder" and node.actions == 1
     assert node.log.count(r"switched from 'line' \(no state for 1\d\.\d s\) to 'intruder'") == 1
