@@ -6,6 +6,7 @@ import sys
 import types
 from configparser import ConfigParser
 from pathlib import Path
+from types import SimpleNamespace
 
 import pytest
 
@@ -35,10 +36,13 @@ def stand_in_modules():
     launch.LaunchDescription = recorder("LaunchDescription")
     launch.LaunchContext = dict
     actions = types.ModuleType("launch.actions")
-    for name in ("DeclareLaunchArgument", "OpaqueFunction", "RegisterEventHandler", "Shutdown"):
+    for name in ("DeclareLaunchArgument", "LogInfo", "OpaqueFunction", "RegisterEventHandler",
+                 "Shutdown"):
         setattr(actions, name, recorder(name))
     handlers = types.ModuleType("launch.event_handlers")
     handlers.OnProcessExit = recorder("OnProcessExit")
+    process_events = types.ModuleType("launch.events.process")
+    process_events.ProcessExited = recorder("ProcessExited")
     substitutions = types.ModuleType("launch.substitutions")
     substitutions.LaunchConfiguration = Configuration
     launch_ros = types.ModuleType("launch_ros")
@@ -46,6 +50,7 @@ def stand_in_modules():
     ros_actions.Node = recorder("Node")
     return {
         "launch": launch, "launch.actions": actions, "launch.event_handlers": handlers,
+        "launch.events": types.ModuleType("launch.events"), "launch.events.process": process_events,
         "launch.substitutions": substitutions, "launch_ros": launch_ros,
         "launch_ros.actions": ros_actions,
     }
@@ -119,21 +124,54 @@ def test_env_agent_launch_gives_both_nodes_the_cap_and_ends_with_the_agent(
     assert env_params == {"env": arguments.get("env", "taxi"), "seed": 1, "max_steps": cap}
     assert agent_params == {"agent": "random", "seed": 1, "episodes": 3, "steps": 500,
                             "max_steps": cap}
-    # the launch ends when the agent node exits
-    (handler,) = (e for e in actions if type(e).__name__ == "RegisterEventHandler")
-    (on_exit,) = handler.args
-    assert on_exit.kwargs["target_action"] is agent
-    assert [type(a).__name__ for a in on_exit.kwargs["on_exit"]] == ["Shutdown"]
 
 
-def test_car_demo_launch_ends_when_the_agent_or_the_interface_exits(monkeypatch):
-    # the agent's episodes can change at run time: the other nodes must not be left waiting
-    path = WS_ROOT / "car_interface" / "launch" / "car_demo.launch.py"
-    actions = entities(load(path, monkeypatch).generate_launch_description())
+def exits(actions, codes):
+    """Run the exit handlers as the nodes exit in order with ``codes`` (executable: code).
+
+    Returns what each exit did: (kind, message or reason) of the actions returned.
+    """
     nodes = {e.kwargs["executable"]: e for e in actions if type(e).__name__ == "Node"}
-    handlers = [e.args[0] for e in actions if type(e).__name__ == "RegisterEventHandler"]
-    targets = {h.kwargs["target_action"].kwargs["executable"]: h for h in handlers}
-    assert set(targets) == {"agent", "car_interface"}
-    for exe, on_exit in targets.items():
-        assert on_exit.kwargs["target_action"] is nodes[exe]
-        assert [type(a).__name__ for a in on_exit.kwargs["on_exit"]] == ["Shutdown"]
+    handlers = {h.args[0].kwargs["target_action"].kwargs["executable"]: h.args[0]
+                for h in actions if type(h).__name__ == "RegisterEventHandler"}
+    assert set(handlers) == set(nodes)  # every node's exit ends the launch
+    done = []
+    for i, (exe, code) in enumerate(codes.items()):
+        event = SimpleNamespace(action=nodes[exe], returncode=code)
+        returned = handlers[exe].kwargs["on_exit"](event, SimpleNamespace(is_shutdown=i > 0))
+        done.append([(type(a).__name__, a.kwargs.get("msg", a.kwargs.get("reason")))
+                     for a in returned])
+    return done
+
+
+LAUNCHES = {
+    "env_agent": (WS_ROOT / "rl_env" / "launch" / "env_agent.launch.py",
+                  {"env": "env node", "agent": "agent node"}, "env and agent"),
+    "car_demo": (WS_ROOT / "car_interface" / "launch" / "car_demo.launch.py",
+                 {"sim_car": "simulated car", "car_interface": "car interface",
+                  "agent": "agent node"}, "car demo"),
+}
+
+
+@pytest.mark.parametrize("launch", LAUNCHES)
+def test_launch_ends_when_any_node_exits_and_its_last_line_names_a_failed_node(
+    monkeypatch, launch
+):
+    # ros2 launch returns 0 whatever its nodes did: the last line must tell
+    path, names, title = LAUNCHES[launch]
+    first, second, *others = names
+
+    def run(codes):
+        return exits(entities(load(path, monkeypatch).generate_launch_description()), codes)
+
+    # the first to exit ends the launch; the others, stopped, exit with 0
+    done = run(dict.fromkeys(names, 0))
+    assert done[0] == [("Shutdown", f"the {names[first]} ended")]
+    assert done[-1] == [("LogInfo", f"{title} done: every node exited with code 0")]
+    # one fails (exit code 2), another is killed while the launch stops it (-9)
+    done = run({second: 2, first: -9, **dict.fromkeys(others, 0)})
+    assert done[0] == [("LogInfo", f"the {names[second]} failed (exit code 2)"),
+                       ("Shutdown", f"the {names[second]} ended")]
+    assert done[1][0] == ("LogInfo", f"the {names[first]} failed (exit code -9)")
+    assert done[-1][-1] == ("LogInfo", f"{title} FAILED: the {names[second]} (exit code 2), "
+                                       f"the {names[first]} (exit code -9)")

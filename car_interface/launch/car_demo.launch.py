@@ -3,15 +3,20 @@
 ``ros2 launch car_interface car_demo.launch.py`` (arguments: ``episodes``, default 20;
 ``seed``, default 1; ``csv``, default empty: no file). The agent and the interface exit
 after the episodes, the simulated car when the interface has gone, so the launch ends.
-When the agent or the interface exits first (its episodes changed by ``ros2 param set``,
-or an error), the launch shuts the others down rather than leave them waiting.
+When any node exits first (the agent's episodes changed by ``ros2 param set``, or an
+error), the launch shuts the others down rather than leave them waiting; the simulated
+car still takes the interface's safe state (its ``stop_grace``). ``ros2 launch`` returns 0
+all the same; the launch's last line tells: ``car demo done: every node exited with code
+0``, or ``car demo FAILED: the car interface (exit code 2)``, after a line for each node
+that failed.
 The agent is texplore with M5 trees, a history of 2 actions and real-time parallel UCT
 answering each state at once (the car's interface keeps the 10 Hz clock).
 """
 
-from launch import LaunchDescription
-from launch.actions import DeclareLaunchArgument, RegisterEventHandler, Shutdown
+from launch import LaunchContext, LaunchDescription
+from launch.actions import DeclareLaunchArgument, LogInfo, RegisterEventHandler, Shutdown
 from launch.event_handlers import OnProcessExit
+from launch.events.process import ProcessExited
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
@@ -27,8 +32,35 @@ AGENT = {
 }
 
 
+def end_on_exit(title: str, nodes: list[tuple[Node, str]]) -> list[RegisterEventHandler]:
+    """Return handlers that end the launch when any of ``nodes`` (node, name) exits.
+
+    A node that exits with a code other than 0 gets a line; when the last one has exited,
+    a final line says whether every node exited with code 0 or which failed (the same as
+    rl_env's env_agent.launch.py: a launch file cannot import another package's).
+    """
+    codes: dict[str, int] = {}
+
+    def on_exit(event: ProcessExited, context: LaunchContext) -> list:
+        name = next(n for node, n in nodes if node is event.action)
+        codes[name] = event.returncode
+        actions = []
+        if event.returncode:
+            actions.append(LogInfo(msg=f"the {name} failed (exit code {event.returncode})"))
+        if not context.is_shutdown:
+            actions.append(Shutdown(reason=f"the {name} ended"))
+        if len(codes) == len(nodes):
+            failed = [f"the {n} (exit code {code})" for n, code in codes.items() if code]
+            actions.append(LogInfo(msg=f"{title} FAILED: {', '.join(failed)}" if failed
+                                   else f"{title} done: every node exited with code 0"))
+        return actions
+
+    return [RegisterEventHandler(OnProcessExit(target_action=node, on_exit=on_exit))
+            for node, _ in nodes]
+
+
 def generate_launch_description() -> LaunchDescription:
-    """Return the three nodes with their parameters, ending with the agent or the interface."""
+    """Return the three nodes with their parameters, ending when one exits."""
     episodes = LaunchConfiguration("episodes")
     seed = LaunchConfiguration("seed")
     csv = LaunchConfiguration("csv")
@@ -46,6 +78,14 @@ def generate_launch_description() -> LaunchDescription:
         output="screen",
         parameters=[{**AGENT, "seed": seed, "episodes": episodes}],
     )
+    car = Node(
+        package="car_interface",
+        executable="sim_car",
+        name="sim_car",
+        output="screen",
+        parameters=[{"exit_with_commander": True}],
+    )
+    named = [(car, "simulated car"), (interface, "car interface"), (agent, "agent node")]
     return LaunchDescription(
         [
             DeclareLaunchArgument("episodes", default_value="20", description="episodes to run"),
@@ -53,20 +93,9 @@ def generate_launch_description() -> LaunchDescription:
             DeclareLaunchArgument(
                 "csv", default_value="", description="per-episode CSV file (empty: none)"
             ),
-            Node(
-                package="car_interface",
-                executable="sim_car",
-                name="sim_car",
-                output="screen",
-                parameters=[{"exit_with_commander": True}],
-            ),
+            car,
             interface,
             agent,
-        ]
-        + [
-            RegisterEventHandler(
-                OnProcessExit(target_action=node, on_exit=[Shutdown(reason=f"{name} ended")])
-            )
-            for node, name in ((agent, "the agent node"), (interface, "the car interface"))
+            *end_on_exit("car demo", named),
         ]
     )
