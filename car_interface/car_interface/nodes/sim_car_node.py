@@ -189,10 +189,11 @@ class SimCarNode(Node):
         if self.context.ok() and self.stop_grace > 0:
             self._await_commander()
         low_t, high_t, low_b, high_b = self.command_range
+        taken = (f"; throttle {low_t:g}-{high_t:g}, brake {low_b:g}-{high_b:g}"
+                 if self.received > self.rejected else "")
         self.get_logger().info(
-            f"commands received: {self.received}, rejected: {self.rejected}; throttle "
-            f"{low_t:g}-{high_t:g}, brake {low_b:g}-{high_b:g}; last command: throttle "
-            f"{self.car.throttle_target:g}, brake {self.car.brake_target:g}"
+            f"commands received: {self.received}, rejected: {self.rejected}{taken}; last "
+            f"command: throttle {self.car.throttle_target:g}, brake {self.car.brake_target:g}"
         )
         super().destroy_node()
 
