@@ -209,3 +209,9 @@ def test_table_rows_survive_the_array_growing():
     assert [table.row((float(x),))[0] for x in range(1, 200)] == [float(x) for x in range(1, 200)]
     again = QTable.from_arrays(*table.to_arrays(1), initial_value=1.0)
     assert np.array_equal(again.to_arrays(1)[1], table.to_arrays(1)[1])
+
+
+@pytest.mark.parametrize("value", [float("nan"), float("inf")])
+def test_a_q_table_needs_a_finite_initial_value(value):
+    with pytest.raises(ValueError, match="initialvalue must be finite"):
+        QTable(2, value)

@@ -6,6 +6,22 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+#: Most actions a description may have. Agents keep values per state and action (8 bytes
+#: each: 512 KB per state at this limit) and the planners per node and action; the
+#: release's domains have at most 8 actions, the Atari games of Gymnasium 18.
+MAX_ACTIONS = 65_536
+
+
+def check_num_actions(num_actions: int) -> int:
+    """Return ``num_actions`` as an int if it is in ``[1, MAX_ACTIONS]``.
+
+    Raises:
+        ValueError: otherwise, with the limit.
+    """
+    if not 1 <= int(num_actions) <= MAX_ACTIONS:
+        raise ValueError(f"num_actions must be in [1, {MAX_ACTIONS}], got {num_actions}")
+    return int(num_actions)
+
 
 def as_state(values: object, name: str = "state") -> np.ndarray:
     """Return ``values`` as a 1-D float64 array, rejecting NaN and infinities.
@@ -63,8 +79,9 @@ class EnvDescription:
     """What an agent is told about its environment (the RLEnvDescription message).
 
     Attributes:
-        num_actions: number of discrete actions, valid actions are ``0 .. num_actions - 1``.
-        min_state: minimum of each state feature.
+        num_actions: number of discrete actions, valid actions are ``0 .. num_actions - 1``
+            (at most :data:`MAX_ACTIONS`).
+        min_state: minimum of each state feature (at least one feature).
         max_state: maximum of each state feature (same length as ``min_state``).
         max_reward: largest one-step reward.
         reward_range: largest minus smallest one-step reward (>= 0).
@@ -83,21 +100,22 @@ class EnvDescription:
     title: str = field(default="")
 
     def __post_init__(self) -> None:
+        num_actions = check_num_actions(self.num_actions)
         lo = as_state(self.min_state, "min_state")
         hi = as_state(self.max_state, "max_state")
         if lo.shape != hi.shape:
             raise ValueError(f"min_state and max_state differ in length: {lo.size} vs {hi.size}")
+        if lo.size == 0:
+            raise ValueError("min_state and max_state must describe at least one feature")
         if np.any(lo > hi):
             raise ValueError(f"min_state exceeds max_state: {lo.tolist()} > {hi.tolist()}")
-        if int(self.num_actions) < 1:
-            raise ValueError(f"num_actions must be >= 1, got {self.num_actions}")
         if not (np.isfinite(self.max_reward) and np.isfinite(self.reward_range)):
             raise ValueError("max_reward and reward_range must be finite")
         if self.reward_range < 0:
             raise ValueError(f"reward_range must be >= 0, got {self.reward_range}")
         object.__setattr__(self, "min_state", lo)
         object.__setattr__(self, "max_state", hi)
-        object.__setattr__(self, "num_actions", int(self.num_actions))
+        object.__setattr__(self, "num_actions", num_actions)
         object.__setattr__(self, "max_reward", float(self.max_reward))
         object.__setattr__(self, "reward_range", float(self.reward_range))
         object.__setattr__(self, "episodic", bool(self.episodic))

@@ -39,6 +39,9 @@ def test_description_derived_values():
         ({"min_state": [1.0], "max_state": [0.0]}, "exceeds"),
         ({"min_state": [0.0], "max_state": [1.0, 2.0]}, "differ in length"),
         ({"num_actions": 0}, "num_actions"),
+        ({"num_actions": 10**9}, r"num_actions must be in \[1, 65536\], got 1000000000"),
+        ({"num_actions": 2**31 - 1}, "num_actions must be in"),
+        ({"min_state": [], "max_state": []}, "at least one feature"),
         ({"reward_range": -1.0}, "reward_range"),
         ({"max_reward": float("nan")}, "finite"),
     ],
@@ -51,3 +54,9 @@ def test_description_rejects_bad_input(kwargs, match):
     base.update(kwargs)
     with pytest.raises(ValueError, match=match):
         EnvDescription(**base)
+
+
+def test_description_takes_at_most_65536_actions():
+    assert EnvDescription(65536, [0.0], [1.0], 0.0, 1.0, True, False).num_actions == 65536
+    with pytest.raises(ValueError, match="65536"):
+        EnvDescription(65537, [0.0], [1.0], 0.0, 1.0, True, False)

@@ -30,7 +30,7 @@ import numpy as np
 
 from rl_agent.agents.files import read_archive, write_archive
 from rl_common import Agent, EnvDescription, Experience
-from rl_common.experience import as_state
+from rl_common.experience import as_state, check_num_actions
 from rl_common.interfaces import check_action
 from rl_common.seeding import SeedLike, make_rng
 
@@ -128,10 +128,16 @@ class QTable:
     The values live in one array, a row per state in the order the states were added
     (:attr:`values`); the array is replaced by a larger one as states are added, so rows
     and views of it are valid until the next state is added.
+
+    Raises:
+        ValueError: if ``num_actions`` is outside ``[1, MAX_ACTIONS]`` (the rows are
+            allocated per action) or ``initial_value`` is not finite.
     """
 
     def __init__(self, num_actions: int, initial_value: float = 0.0) -> None:
-        self.num_actions = int(num_actions)
+        if not np.isfinite(initial_value):
+            raise ValueError(f"initialvalue must be finite, got {initial_value}")
+        self.num_actions = check_num_actions(num_actions)
         self.initial_value = float(initial_value)
         #: row of each state.
         self.ids: dict[StateKey, int] = {}

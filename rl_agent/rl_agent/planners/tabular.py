@@ -35,7 +35,7 @@ from rl_agent.models.model import Model, Prediction, unknown_prediction
 from rl_agent.models.rmax import RMaxModel
 from rl_agent.planners.base import Discretizer, Planner
 from rl_common import Experience
-from rl_common.experience import as_state
+from rl_common.experience import as_state, check_num_actions
 from rl_common.seeding import SeedLike, make_rng
 
 #: States this many predicted steps (or more) from every real state self-loop.
@@ -334,8 +334,7 @@ class TabularPlanner(Planner):
     ) -> None:
         if isinstance(num_actions, bool) or not isinstance(num_actions, (int, np.integer)):
             raise ValueError(f"num_actions must be an int >= 1, got {num_actions!r}")
-        if num_actions < 1:
-            raise ValueError(f"num_actions must be an int >= 1, got {num_actions!r}")
+        check_num_actions(num_actions)  # its rows are allocated per action
         if not 0.0 <= gamma <= 1.0:
             raise ValueError(f"gamma must be in [0, 1], got {gamma}")
         if not max_time > 0:

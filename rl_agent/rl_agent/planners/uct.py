@@ -65,6 +65,7 @@ from rl_agent.models.model import Model, unknown_prediction
 from rl_agent.models.packed import PackedModel, known_views, query_packed
 from rl_agent.planners.base import Discretizer, Planner
 from rl_common import EnvDescription
+from rl_common.experience import check_num_actions
 from rl_common.seeding import SeedLike, make_rng
 
 #: Visit cap per node (times the number of actions) and per action after a model change.
@@ -638,8 +639,7 @@ class UCT(Planner):
         clock: Callable[[], float] = time.perf_counter,
         seed: SeedLike = None,
     ) -> None:
-        if num_actions < 1:
-            raise ValueError(f"num_actions must be >= 1, got {num_actions}")
+        check_num_actions(num_actions)  # its tables hold values per node and action
         if not 0.0 <= gamma < 1.0:
             raise ValueError(f"gamma must be in [0, 1), got {gamma}")
         if not 0.0 <= lambda_ <= 1.0:
