@@ -180,6 +180,11 @@ def test_invalid_options_are_clear_errors(options, match):
         make_agent("modelbased", Corridor().description, **options)
 
 
+def test_a_nan_actrate_given_to_the_class_is_refused():
+    with pytest.raises(ValueError, match="actrate must be > 0, got nan"):
+        ModelBasedAgent(Corridor().description, actrate=float("nan"))
+
+
 def test_presets_and_overrides():
     assert agent_options("texplore")["nmodels"].default == 5
     agent = make_agent("texplore", Corridor().description, nmodels=2, rollouts=5)

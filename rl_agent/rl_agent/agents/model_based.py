@@ -202,7 +202,7 @@ class ModelBasedAgent(Agent):
         if combo.lower() not in {c.value for c in Combination}:
             valid = ", ".join(c.value for c in Combination)
             raise ValueError(f"unknown combo {combo!r}; valid: {valid}")
-        if actrate <= 0:
+        if not actrate > 0:  # also NaN
             raise ValueError(f"actrate must be > 0, got {actrate}")
         if not 0 < gamma <= 1:
             raise ValueError(f"gamma must be in (0, 1], got {gamma}")
