@@ -253,8 +253,7 @@ def test_each_experience_stored_once():
     assert model.store.size == 200
     trees = [t for f in model.forests for t in f.trees]
     assert all(t.data.store is model.store for t in trees)
-    own_rows = sum(t.data._x.nbytes for t in trees)
-    assert own_rows == 0
+    assert all(t.data.nbytes == t.data._ids.nbytes + t.data._y.nbytes for t in trees)
     assert model.nbytes - model.store.nbytes == sum(f.nbytes for f in model.forests)
 
 

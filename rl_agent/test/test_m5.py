@@ -198,5 +198,27 @@ def test_presorted_order_matches_a_stable_argsort():
     for _ in range(12):
         X = rng.integers(0, 4, size=(int(rng.integers(1, 4)), 3)).astype(float)
         tree.add_batch(X, rng.random(X.shape[0]))
-    expected = np.argsort(tree.data.X, axis=0, kind="stable").T
-    assert np.array_equal(tree._order[:, : tree.n_examples], expected)
+        expected = np.argsort(tree.data.X, axis=0, kind="stable").T
+        assert np.array_equal(tree.data.order(), expected)
+
+
+def test_a_shared_store_sorts_once_and_gives_each_tree_its_own_examples_order():
+    from rl_agent.models.buffer import InputStore
+
+    rng = np.random.default_rng(5)
+    store = InputStore(3, capacity=4)
+    trees = [M5Tree(3) for _ in range(3)]
+    for tree in trees:
+        tree.share_inputs(store)
+    for _ in range(40):
+        X = rng.integers(0, 5, size=(int(rng.integers(1, 4)), 3)).astype(float)
+        ids = store.append(X)
+        for tree in trees:
+            take = rng.random(len(ids)) < 0.5
+            if take.any():
+                tree.add_batch(X[take], rng.random(int(take.sum())), ids[take])
+        for tree in trees:  # each tree's order, interleaved with the others' appends
+            expected = np.argsort(tree.data.X, axis=0, kind="stable").T
+            assert np.array_equal(tree.data.order(), expected)
+    assert store._order.dtype == np.int32  # one order for the store, none per tree
+    assert not any(hasattr(tree, "_order") for tree in trees)

@@ -138,24 +138,16 @@ class M5Tree(LinearTreeLearner):
         )
         self.min_sdr = MIN_SDR_FRACTION * self.output_range
         self.all_features = all_features
-        # Row j lists the examples sorted (stably) by input j, kept up to date on every add.
-        self._order = np.empty((n_inputs, 0), dtype=np.int64)
 
     def _learn(self, first: int) -> bool:
-        X = self.data.X  # noqa: N806
-        n = X.shape[0]
-        if self._order.shape[1] < n:
-            grown = np.empty((self.n_inputs, max(2 * self._order.shape[1], n, 16)), np.int64)
-            grown[:, :first] = self._order[:, :first]
-            self._order = grown
-        _insert_sorted(X, self._order, first, n)
-        if first > 0 and not mispredicted(self.tree, X[first:], self.data.y[first:]):
-            self.tree = with_counts(self.tree, X[first:])
+        new = self.data.rows_from(first)
+        if first > 0 and not mispredicted(self.tree, new, self.data.y[first:]):
+            self.tree = with_counts(self.tree, new)
             return True
         arrays = build_m5(
-            X,
+            self.data.X,
             self.data.y,
-            self._order[:, :n].copy(),
+            self.data.order(),  # presorted once per store, for all its trees
             self.min_sdr,
             self.all_features,
             self.feat_pct,
@@ -260,28 +252,6 @@ def _any_error(feature, threshold, left, right, leaf, coef, X, y):  # noqa: N803
         if _leaf_value(feature, threshold, left, right, leaf, coef, X[r]) != y[r]:
             return True
     return False
-
-
-@numba.njit(nogil=True, cache=True)
-def _insert_sorted(X, order, first, n):  # noqa: N803  # pragma: no cover
-    """Insert examples ``first .. n - 1`` into ``order[j, :first]``, each row sorted by input j.
-
-    Each new example goes after the equal values, so the order matches a stable argsort.
-    """
-    for r in range(first, n):
-        for j in range(order.shape[0]):
-            v = X[r, j]
-            a = 0
-            b = r
-            while a < b:
-                m = (a + b) // 2
-                if X[order[j, m], j] <= v:
-                    a = m + 1
-                else:
-                    b = m
-            for i in range(r, a, -1):
-                order[j, i] = order[j, i - 1]
-            order[j, a] = r
 
 
 @numba.njit(nogil=True, cache=True)
