@@ -10,7 +10,8 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
 
-from rl_agent.nodes.agent_node import misfit, same_description
+from rl_agent.nodes.agent_node import NODE_DEFAULTS, misfit, options_of, same_description
+from rl_agent.registry import agent_options
 from rl_common import EnvDescription
 from rl_common.ros import DESCRIPTION_TOPIC, stream_qos
 from rl_common.testing import NodeProcess, executable
@@ -46,6 +47,14 @@ FLAT = EnvDescription(2, np.zeros(1), np.zeros(1), 0.0, 0.0, False, False, "flat
 def test_misfit(description, state, reward, tolerance, why):
     got = misfit(description, np.array(state), reward, tolerance)
     assert got.startswith(why) if why else got == ""
+
+
+def test_the_node_caps_a_model_agents_experiences_by_default():
+    # a node runs for hours: its default bounds the model's memory, the class's stays 0
+    for name in ("texplore", "modelbased", "rmax"):
+        assert options_of(name)["max_experiences"].default == NODE_DEFAULTS["max_experiences"]
+        assert agent_options(name)["max_experiences"].default == 0
+    assert "max_experiences" not in options_of("qlearner")
 
 
 def test_same_description_compares_every_field():

@@ -25,6 +25,7 @@ import sys
 import textwrap
 import time
 from collections.abc import Callable
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
@@ -135,13 +136,25 @@ DESCRIPTION_ARRAYS = {
 }
 
 
+#: The node's defaults that differ from the agent's own: a node runs for hours, so it caps
+#: the experiences the model learns from (its memory and update cost grow with them; about
+#: 33 minutes at 10 Hz; docs/agents.md gives the memory per experience). 0 lifts the cap.
+NODE_DEFAULTS = {"max_experiences": 20_000}
+
+
 def options_of(name: str) -> dict[str, OptionSpec]:
     """Return the options of agent ``name`` that are node parameters (``seed`` is the node's).
+
+    Defaults are the agent's, but for :data:`NODE_DEFAULTS`.
 
     Raises:
         ValueError: if ``name`` is not registered.
     """
-    return {k: v for k, v in agent_options(name).items() if k != "seed"}
+    return {
+        k: replace(v, default=NODE_DEFAULTS[k]) if k in NODE_DEFAULTS else v
+        for k, v in agent_options(name).items()
+        if k != "seed"
+    }
 
 
 def usage(prog: str = "agent") -> str:
