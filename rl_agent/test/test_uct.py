@@ -430,6 +430,29 @@ def walker(cap, seed=0, rollouts=3000):
     return uct
 
 
+class WideWalk(Walk):
+    """Walk whose moves have 100 outcomes each (as forests of continuous outputs give)."""
+
+    def query(self, state, action, history=()):
+        if action == 0 or state[0] >= 3.0:
+            return super().query(state, action, history)
+        self.queries += 1
+        steps = state[0] + np.linspace(0.3, 0.8, 100)[:, None]
+        return Prediction(steps, np.full(100, 0.01), -0.1, 0.0, 1.0, True)
+
+
+def test_predictions_of_many_outcomes_keep_the_pool_within_its_cap():
+    # 100 outcomes per prediction against a budget of 8 per row: one eviction of half the
+    # rows is not enough room, and the pool used to double past its cap at every call
+    uct = UCT(2, gamma=0.9, max_depth=20, max_time=None, max_rollouts=3000, max_nodes=64,
+              seed=0)
+    uct.set_model(WideWalk())
+    for root in (0.0, 0.2, 1.0, 0.0):
+        uct.best_action(np.array([root]))
+        assert uct._preds.pool_p.size <= 8 * 64
+    assert uct.stats.evictions > 0
+
+
 def test_node_cap_bounds_the_tables_and_keeps_the_recent_nodes():
     free = walker(0)
     roots = [np.array([x]) for x in (0.0, 0.2, 1.0)]

@@ -942,7 +942,10 @@ class UCT(Planner):
 
         The new pool is twice as large (up to its cap) if the current outcomes would fill
         more than half of it; at the cap, the least recently used half of the rows drop
-        their predictions instead.
+        their predictions instead, then half of the rest, until the outcomes fill at most
+        half the pool (predictions of many outcomes, as continuous domains' forests give,
+        would otherwise grow the pool past its cap). Only a single prediction larger than
+        the cap makes the pool larger.
         """
         c = self._counters[0]
         preds = self._preds
@@ -951,10 +954,13 @@ class UCT(Planner):
         live = _live_outcomes(preds, n_rows, generation)
         size = preds.pool_p.size
         if live + need > size // 2 and size >= self._pool_cap:
-            least_recent = np.argsort(preds.used[:n_rows], kind="stable")[: n_rows // 2]
-            preds.off[least_recent] = -1
-            live = _live_outcomes(preds, n_rows, generation)
-            c["evictions"] += 1
+            by_use = np.argsort(preds.used[:n_rows], kind="stable")  # least recent first
+            dropped = 0
+            while live + need > size // 2 and dropped < n_rows:
+                dropped += max(1, (n_rows - dropped) // 2)
+                preds.off[by_use[:dropped]] = -1
+                live = _live_outcomes(preds, n_rows, generation)
+                c["evictions"] += 1
         while live + need > size // 2 and size < self._pool_cap:
             size = min(2 * size, self._pool_cap)
         while live + need > size:  # a prediction larger than the cap allows
