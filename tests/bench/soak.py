@@ -66,7 +66,7 @@ def main() -> None:
                         help="the agent's cap (default: the agent node's default)")
     parser.add_argument("--agent-param", action="append", default=[], metavar="NAME:=VALUE",
                         help="another agent node parameter (repeatable)")
-    parser.add_argument("--seed", type=int, default=1)
+    parser.add_argument("--seed", type=int, default=1, help="seed of the env and the agent")
     args = parser.parse_args()
     if args.minutes <= 0 or args.interval <= 0:
         parser.error("--minutes and --interval must be > 0")
