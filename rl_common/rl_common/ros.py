@@ -249,6 +249,28 @@ class RuntimeParameter(NamedTuple):
     apply: Callable[[Any], None]
 
 
+def _refused_by_rclpy(node: Node, params: list[Parameter], owner: str) -> str:
+    """Return why rclpy refuses a request of ``params`` before the node's callback runs, or "".
+
+    rclpy (7.1) refuses an empty request (once a pre-set callback exists), then one that
+    names an undeclared parameter, then, parameter by parameter, a read-only one and a
+    statically typed one given another type; it answers with its reason and logs nothing.
+    """
+    if not params:
+        return "the request holds no parameter"
+    unknown = [param.name for param in params if not node.has_parameter(param.name)]
+    if unknown:
+        return f"{owner} has no parameter {', '.join(unknown)}"
+    for param in params:
+        descriptor = node.describe_parameter(param.name)
+        if descriptor.read_only:
+            return f"{param.name} is read-only: restart {owner} to change it"
+        if not descriptor.dynamic_typing and param.type_.value != descriptor.type:
+            kind = Parameter.Type(descriptor.type).name.lower()
+            return f"{param.name} must be of type {kind}, got {param.type_.name.lower()}"
+    return ""
+
+
 def accept_runtime_parameters(
     node: Node, runtime: Mapping[str, RuntimeParameter], owner: str
 ) -> None:
@@ -256,13 +278,21 @@ def accept_runtime_parameters(
 
     Every parameter of a request is checked before any is applied, so a request is taken
     whole or refused whole; a refusal gives the reason (``ros2 param set`` prints it) and
-    is logged, one line. An apply that raises all the same refuses the request and never
-    ends the node: the parameters of the request applied before it get their values back.
+    is logged, one line, also one that rclpy makes itself (a read-only parameter, an
+    undeclared one, another type for a typed one). An apply that raises all the same
+    refuses the request and never ends the node: the parameters of the request applied
+    before it get their values back.
     """
 
     def refuse(reason: str) -> SetParametersResult:
         node.get_logger().warning(f"rejected a parameter change: {reason}")
         return SetParametersResult(successful=False, reason=reason)
+
+    def before_set(params: list[Parameter]) -> list[Parameter]:
+        reason = _refused_by_rclpy(node, params, owner)
+        if reason:  # rclpy answers with its own reason
+            refuse(reason)
+        return params
 
     def on_set(params: list[Parameter]) -> SetParametersResult:
         values = []
@@ -287,6 +317,7 @@ def accept_runtime_parameters(
             node.get_logger().info(f"parameter {entry.spec.name} set to {value!r}")
         return SetParametersResult(successful=True)
 
+    node.add_pre_set_parameters_callback(before_set)
     node.add_on_set_parameters_callback(on_set)
 
 
