@@ -231,18 +231,30 @@ class EnvNode(Node):
             self._seed_pub.publish(experience_to_msg(exp))
 
     def _capped(self) -> bool:
-        """Return True if ``max_steps`` cut the episode in a state that is not terminal."""
+        """Return True if ``max_steps`` cuts the episode here, in a state that is not terminal.
+
+        That is also after more actions than a ``max_steps`` lowered at run time.
+        """
         return bool(self.max_steps) and self.steps >= self.max_steps and not self.env.terminal()
 
     def _publish_state(self, reward: float) -> None:
-        self._reward = reward
-        self._sent[STATE_REWARD_TOPIC] = self._matched[STATE_REWARD_TOPIC]
-        truncated = self.env.truncated() or self._capped()
-        self._state_pub.publish(
-            state_reward_to_msg(
-                self.env.sensation(), reward, self.env.terminal() or truncated, truncated
-            )
+        """Publish the current state, truncated if ``max_steps`` cuts the episode here.
+
+        Whether an action comes after the cut (and is refused) follows from what was
+        published: a cap lowered at run time below the episode's actions cuts at the next
+        state, as the agent answers the one it got without the flag (refusing that answer
+        left the pair waiting for each other for ever).
+        """
+        self._cut = self._capped()
+        truncated = self.env.truncated() or self._cut
+        self._state = state_reward_to_msg(
+            self.env.sensation(), reward, self.env.terminal() or truncated, truncated
         )
+        self._send_state()
+
+    def _send_state(self) -> None:
+        self._sent[STATE_REWARD_TOPIC] = self._matched[STATE_REWARD_TOPIC]
+        self._state_pub.publish(self._state)
 
     def _on_resend(self) -> None:
         """Re-send on each topic that matched a new subscription since it last published.
@@ -258,13 +270,13 @@ class EnvNode(Node):
         if DESCRIPTION_TOPIC in late or SEED_TOPIC in late:
             self._announce()
         if STATE_REWARD_TOPIC in late:
-            self._publish_state(self._reward)
+            self._send_state()  # as it was sent, whatever max_steps became since
 
     def _on_action(self, msg: RLAction) -> None:
-        if self._capped():
+        if self._cut:
             self.get_logger().error(
-                f"rejected action {msg.action}: the episode was cut at max_steps "
-                f"{self.max_steps} (a truncated state); waiting for RLExperimentInfo"
+                f"rejected action {msg.action}: max_steps cut the episode after "
+                f"{self.steps} actions (a truncated state); waiting for RLExperimentInfo"
             )
             return
         try:
