@@ -21,52 +21,60 @@ nothing.
 
 from __future__ import annotations
 
+import signal
 import sys
-import textwrap
-import time
-from collections.abc import Callable
-from dataclasses import replace
-from typing import Any
+from pathlib import Path
 
-import numpy as np
-import rclpy
-from rclpy.node import Node
+try:  # Ctrl-C before run_node handles signals (ros2 launch ending at once): one line
+    import textwrap
+    import time
+    from collections.abc import Callable
+    from dataclasses import replace
+    from typing import Any
 
-from rl_agent.agents.model_based import ModelBasedAgent
-from rl_agent.agents.persistence import Restored, SaveDirectory
-from rl_agent.realtime import RealTimeStats
-from rl_agent.registry import AGENTS, agent_options, check_agent, make_agent
-from rl_agent.warmup import warm_up_agent
-from rl_common import Agent, EnvDescription, Experience
-from rl_common.options import OptionSpec, describe, describe_shared
-from rl_common.ros import (
-    ACTION_TOPIC,
-    DESCRIPTION_TOPIC,
-    EXPERIMENT_INFO_TOPIC,
-    SEED_QUEUE_DEPTH,
-    SEED_TOPIC,
-    STATE_REWARD_TOPIC,
-    NodeError,
-    RuntimeParameter,
-    accept_runtime_parameters,
-    action_to_msg,
-    declare_array,
-    declare_options,
-    experiment_info_to_msg,
-    msg_to_description,
-    msg_to_experience,
-    msg_to_state_reward,
-    reject_unknown_parameters,
-    run_node,
-    stream_qos,
-)
-from rl_msgs.msg import (
-    RLAction,
-    RLEnvDescription,
-    RLEnvSeedExperience,
-    RLExperimentInfo,
-    RLStateReward,
-)
+    import numpy as np
+    import rclpy
+    from rclpy.node import Node
+
+    from rl_agent.agents.model_based import ModelBasedAgent
+    from rl_agent.agents.persistence import Restored, SaveDirectory
+    from rl_agent.realtime import RealTimeStats
+    from rl_agent.registry import AGENTS, agent_options, check_agent, make_agent
+    from rl_agent.warmup import warm_up_agent
+    from rl_common import Agent, EnvDescription, Experience
+    from rl_common.options import OptionSpec, describe, describe_shared
+    from rl_common.ros import (
+        ACTION_TOPIC,
+        DESCRIPTION_TOPIC,
+        EXPERIMENT_INFO_TOPIC,
+        SEED_QUEUE_DEPTH,
+        SEED_TOPIC,
+        STATE_REWARD_TOPIC,
+        NodeError,
+        RuntimeParameter,
+        accept_runtime_parameters,
+        action_to_msg,
+        declare_array,
+        declare_options,
+        experiment_info_to_msg,
+        msg_to_description,
+        msg_to_experience,
+        msg_to_state_reward,
+        reject_unknown_parameters,
+        run_node,
+        stream_qos,
+    )
+    from rl_msgs.msg import (
+        RLAction,
+        RLEnvDescription,
+        RLEnvSeedExperience,
+        RLExperimentInfo,
+        RLStateReward,
+    )
+except KeyboardInterrupt:
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C comes twice under launch
+    print(f"{Path(sys.argv[0]).name}: interrupted while starting", file=sys.stderr)
+    sys.exit(0)  # as after a Ctrl-C later on (run_node)
 
 #: Seconds between progress lines within one episode.
 PROGRESS_SECONDS = 5.0

@@ -22,45 +22,53 @@ none for the domains the runner runs step by step and for Gymnasium environments
 
 from __future__ import annotations
 
+import signal
 import sys
-import textwrap
-from typing import Any
+from pathlib import Path
 
-from rclpy.event_handler import PublisherEventCallbacks
-from rclpy.node import Node
-from rclpy.publisher import Publisher
+try:  # Ctrl-C before run_node handles signals (ros2 launch ending at once): one line
+    import textwrap
+    from typing import Any
 
-from rl_common import Environment
-from rl_common.interfaces import InvalidActionError
-from rl_common.options import OptionSpec, arg_docs, describe, describe_shared
-from rl_common.options import option_specs as class_options
-from rl_common.ros import (
-    ACTION_TOPIC,
-    DESCRIPTION_TOPIC,
-    EXPERIMENT_INFO_TOPIC,
-    SEED_TOPIC,
-    STATE_REWARD_TOPIC,
-    RuntimeParameter,
-    accept_runtime_parameters,
-    declare_array,
-    declare_options,
-    description_to_msg,
-    experience_to_msg,
-    latched_qos,
-    reject_unknown_parameters,
-    run_node,
-    state_reward_to_msg,
-    stream_qos,
-)
-from rl_env import registry
-from rl_env.gym_adapters import GymEnvironment
-from rl_msgs.msg import (
-    RLAction,
-    RLEnvDescription,
-    RLEnvSeedExperience,
-    RLExperimentInfo,
-    RLStateReward,
-)
+    from rclpy.event_handler import PublisherEventCallbacks
+    from rclpy.node import Node
+    from rclpy.publisher import Publisher
+
+    from rl_common import Environment
+    from rl_common.interfaces import InvalidActionError
+    from rl_common.options import OptionSpec, arg_docs, describe, describe_shared
+    from rl_common.options import option_specs as class_options
+    from rl_common.ros import (
+        ACTION_TOPIC,
+        DESCRIPTION_TOPIC,
+        EXPERIMENT_INFO_TOPIC,
+        SEED_TOPIC,
+        STATE_REWARD_TOPIC,
+        RuntimeParameter,
+        accept_runtime_parameters,
+        declare_array,
+        declare_options,
+        description_to_msg,
+        experience_to_msg,
+        latched_qos,
+        reject_unknown_parameters,
+        run_node,
+        state_reward_to_msg,
+        stream_qos,
+    )
+    from rl_env import registry
+    from rl_env.gym_adapters import GymEnvironment
+    from rl_msgs.msg import (
+        RLAction,
+        RLEnvDescription,
+        RLEnvSeedExperience,
+        RLExperimentInfo,
+        RLStateReward,
+    )
+except KeyboardInterrupt:
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C comes twice under launch
+    print(f"{Path(sys.argv[0]).name}: interrupted while starting", file=sys.stderr)
+    sys.exit(0)  # as after a Ctrl-C later on (run_node)
 
 #: Seed of the domain's random stream when the ``seed`` parameter is not given.
 DEFAULT_SEED = 1
